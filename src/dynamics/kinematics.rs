@@ -1,0 +1,63 @@
+//! Forward kinematics: world poses of frames and segment centres of mass.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::Data;
+use crate::model::Model;
+
+/// A rigid transform `world_from_frame`: `p_world = rotation * p_frame + translation`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub rotation: Matrix3<f64>,
+    /// m
+    pub translation: Vector3<f64>,
+}
+
+impl Pose {
+    pub fn identity() -> Self {
+        Pose {
+            rotation: Matrix3::identity(),
+            translation: Vector3::zeros(),
+        }
+    }
+
+    pub fn transform_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation * p + self.translation
+    }
+}
+
+/// Fills `data.world_from_frame` for joint angles `q` (rad), with frame 0 placed in
+/// the world by `world_from_frame0`.
+pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64], world_from_frame0: &Pose) {
+    data.world_from_frame[0] = *world_from_frame0;
+    for i in 1..model.n_frames() {
+        let link = &model.links[i];
+        let qi = link.q_index.map_or(0.0, |k| q[k]);
+        let r = link.parent_rotation(qi);
+        let parent = data.world_from_frame[link.parent];
+        data.world_from_frame[i] = Pose {
+            rotation: parent.rotation * r,
+            translation: parent.transform_point(&link.parent_translation),
+        };
+    }
+}
+
+/// World position of every segment's centre of mass, after [`forward_kinematics`], m.
+pub fn segment_coms_world<'a>(
+    model: &'a Model,
+    data: &'a Data,
+) -> impl Iterator<Item = (&'a crate::model::Segment, Vector3<f64>)> + 'a {
+    model
+        .segments
+        .iter()
+        .map(|s| (s, data.world_from_frame[s.frame].transform_point(&s.com)))
+}
+
+/// Whole-body centre of mass in the world, after [`forward_kinematics`], m.
+pub fn body_com_world(model: &Model, data: &Data) -> Vector3<f64> {
+    let m = model.total_mass();
+    segment_coms_world(model, data)
+        .map(|(s, c)| c * s.mass)
+        .sum::<Vector3<f64>>()
+        / m
+}

@@ -1,0 +1,10 @@
+//! ergostream: live IMU streaming and whole-body inverse dynamics for wearable-sensor
+//! ergonomics.
+//!
+//! Data flow: [`model`] (the body, built once) → [`dynamics`] (kinematics and
+//! Newton–Euler per frame) → [`batch`] (recorded joint states in, joint loads out).
+
+pub mod batch;
+pub mod cli;
+pub mod dynamics;
+pub mod model;
