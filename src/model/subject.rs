@@ -99,7 +99,9 @@ impl Kind {
             (Kind::Forearm, Sex::Male) => (0.4574, [0.276, 0.265, 0.121]),
             (Kind::Forearm, Sex::Female) => (0.4559, [0.261, 0.257, 0.094]),
             (Kind::Hand, Sex::Male) => (0.7900, [0.628, 0.513, 0.401]),
-            (Kind::Hand, Sex::Female) => (0.7474, [0.631, 0.454, 0.335]),
+            // Sagittal radius 0.531: a tabulation that prints 0.631 gives an inertia no
+            // body can have (it breaks the triangle inequality); 0.531 does not.
+            (Kind::Hand, Sex::Female) => (0.7474, [0.531, 0.454, 0.335]),
             (Kind::Thigh, Sex::Male) => (0.4095, [0.329, 0.329, 0.149]),
             (Kind::Thigh, Sex::Female) => (0.3612, [0.369, 0.364, 0.162]),
             (Kind::Shank, Sex::Male) => (0.4395, [0.251, 0.246, 0.102]),
