@@ -180,7 +180,7 @@ impl Trajectory {
             (
                 rng.gen_range(0.05..0.4),
                 rng.gen_range(2.0..8.0),
-                rng.gen_range(0.0..6.28),
+                rng.gen_range(0.0..std::f64::consts::TAU),
             )
         };
         Trajectory {

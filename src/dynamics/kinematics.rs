@@ -29,12 +29,18 @@ impl Pose {
 /// Fills `data.world_from_frame` for joint angles `q` (rad), with frame 0 placed in
 /// the world by `world_from_frame0`.
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64], world_from_frame0: &Pose) {
+    data.update_angles(model, q);
     data.world_from_frame[0] = *world_from_frame0;
     for i in 1..model.n_frames() {
         let link = &model.links[i];
-        let qi = link.q_index.map_or(0.0, |k| q[k]);
-        let r = link.parent_rotation(qi);
+        let cs = data.cos_sin(i);
         let parent = data.world_from_frame[link.parent];
+        // world_R_i = world_R_parent parent_R_i, column by column.
+        let r = Matrix3::from_columns(&[
+            link.to_parent(cs, &Vector3::x()),
+            link.to_parent(cs, &Vector3::y()),
+            link.to_parent(cs, &Vector3::z()),
+        ]);
         data.world_from_frame[i] = Pose {
             rotation: parent.rotation * r,
             translation: parent.transform_point(&link.parent_translation),

@@ -5,6 +5,7 @@
 
 pub mod kinematics;
 mod rnea;
+pub mod trig;
 
 pub use kinematics::{forward_kinematics, Pose};
 pub use rnea::{rnea, RneaError};
@@ -104,8 +105,10 @@ impl State {
 /// Per-call results, allocated once per model.
 #[derive(Debug, Clone)]
 pub struct Data {
-    /// `parent_R_i` at the last call's q.
-    pub parent_rotation: Vec<nalgebra::Matrix3<f64>>,
+    /// Each frame's DH theta at the last call's q, rad, and its sine and cosine.
+    pub theta: Vec<f64>,
+    pub sin_theta: Vec<f64>,
+    pub cos_theta: Vec<f64>,
     /// Angular velocity of frame i, in frame i, rad/s.
     pub omega: Vec<Vector3<f64>>,
     /// Angular acceleration of frame i, in frame i, rad/s^2.
@@ -131,7 +134,9 @@ impl Data {
         let n = model.n_frames();
         let z = Vector3::zeros();
         Data {
-            parent_rotation: vec![nalgebra::Matrix3::identity(); n],
+            theta: vec![0.0; n],
+            sin_theta: vec![0.0; n],
+            cos_theta: vec![1.0; n],
             omega: vec![z; n],
             omega_dot: vec![z; n],
             acc: vec![z; n],
@@ -144,6 +149,20 @@ impl Data {
     }
 
     /// A named output by name (`l5s1_extension`), N m.
+    /// Fills `theta`, `sin_theta`, `cos_theta` for joint angles `q` (rad).
+    pub(crate) fn update_angles(&mut self, model: &Model, q: &[f64]) {
+        for (t, link) in self.theta.iter_mut().zip(&model.links) {
+            *t = link.theta(q);
+        }
+        trig::sin_cos_many(&self.theta, &mut self.sin_theta, &mut self.cos_theta);
+    }
+
+    /// `(cos, sin)` of frame i's DH theta after [`Data::update_angles`].
+    #[inline]
+    pub(crate) fn cos_sin(&self, i: usize) -> (f64, f64) {
+        (self.cos_theta[i], self.sin_theta[i])
+    }
+
     pub fn named_output(&self, model: &Model, name: &str) -> Option<f64> {
         model.output_index(name).map(|i| self.named[i])
     }

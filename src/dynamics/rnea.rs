@@ -48,33 +48,39 @@ pub fn rnea(model: &Model, data: &mut Data, state: &State) -> Result<(), RneaErr
 
     // Outward: velocities and accelerations, then the inertial force and moment of each
     // link about its frame origin (equations 4-7, 11, 12).
+    data.update_angles(model, &state.q);
     data.omega[0] = state.base.angular_vel_in_frame0;
     data.omega_dot[0] = state.base.angular_acc_in_frame0;
     data.acc[0] = state.base.linear_acc_in_frame0;
     body_wrench(model, data, 0);
+    // The previous frame's kinematics, kept in registers: it is most frames' parent.
+    let mut last = (data.omega[0], data.omega_dot[0], data.acc[0]);
     for i in 1..n {
         let link = &model.links[i];
         let p = link.parent;
-        let (q, qd, qdd) = match link.q_index {
-            Some(k) => (state.q[k], state.qd[k], state.qdd[k]),
-            None => (0.0, 0.0, 0.0),
+        let cs = data.cos_sin(i);
+        let (w_p, wd_p, mut acc_p) = if p + 1 == i {
+            last
+        } else {
+            (data.omega[p], data.omega_dot[p], data.acc[p])
         };
-        let r = link.parent_rotation(q);
-        let rt = r.transpose();
-        let w_p = data.omega[p];
-        let wd_p = data.omega_dot[p];
-        let pos = &link.parent_translation;
-        let w_p_in_i = rt * w_p;
+        if !link.at_parent_origin {
+            let pos = &link.parent_translation;
+            acc_p += wd_p.cross(pos) + w_p.cross(&w_p.cross(pos));
+        }
+        let w_p_in_i = link.to_child(cs, &w_p);
         let mut w = w_p_in_i;
-        let mut wd = rt * wd_p;
-        if link.q_index.is_some() {
+        let mut wd = link.to_child(cs, &wd_p);
+        if let Some(k) = link.q_index {
+            let (qd, qdd) = (state.qd[k], state.qdd[k]);
             w.z += qd;
             wd += Vector3::new(w_p_in_i.y * qd, -w_p_in_i.x * qd, qdd);
         }
-        data.acc[i] = rt * (wd_p.cross(pos) + w_p.cross(&w_p.cross(pos)) + data.acc[p]);
+        let acc = link.to_child(cs, &acc_p);
+        data.acc[i] = acc;
         data.omega[i] = w;
         data.omega_dot[i] = wd;
-        data.parent_rotation[i] = r;
+        last = (w, wd, acc);
         body_wrench(model, data, i);
     }
     if state.hand_load_kg != 0.0 && !model.load_frames.is_empty() {
@@ -88,14 +94,35 @@ pub fn rnea(model: &Model, data: &mut Data, state: &State) -> Result<(), RneaErr
         data.moment[w.frame] -= w.moment_in_frame;
     }
 
-    // Inward (equations 13-16): each link hands what it needs to its parent.
+    // Inward (equations 13-16): each link hands what it needs to its parent. Most
+    // parents are the previous frame; their share stays in registers (`carry`).
+    let mut carry = (usize::MAX, Vector3::zeros(), Vector3::zeros());
     for i in (1..n).rev() {
         let link = &model.links[i];
-        let r = &data.parent_rotation[i];
-        let f_in_parent = r * data.force[i];
-        let n_in_parent = r * data.moment[i] + link.parent_translation.cross(&f_in_parent);
-        data.force[link.parent] += f_in_parent;
-        data.moment[link.parent] += n_in_parent;
+        let (mut f, mut m) = (data.force[i], data.moment[i]);
+        if carry.0 == i {
+            f += carry.1;
+            m += carry.2;
+            data.force[i] = f;
+            data.moment[i] = m;
+        }
+        let cs = data.cos_sin(i);
+        let f_in_parent = link.to_parent(cs, &f);
+        let mut n_in_parent = link.to_parent(cs, &m);
+        if !link.at_parent_origin {
+            n_in_parent += link.parent_translation.cross(&f_in_parent);
+        }
+        if link.parent + 1 == i {
+            carry = (link.parent, f_in_parent, n_in_parent);
+        } else {
+            data.force[link.parent] += f_in_parent;
+            data.moment[link.parent] += n_in_parent;
+            carry.0 = usize::MAX;
+        }
+    }
+    if carry.0 == 0 {
+        data.force[0] += carry.1;
+        data.moment[0] += carry.2;
     }
 
     for (k, &f) in model.variable_frames.iter().enumerate() {

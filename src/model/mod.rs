@@ -27,10 +27,17 @@ pub struct Link {
     pub parent: usize,
     /// Index into q, q', q'' when the frame rotates about its z axis with a joint variable.
     pub q_index: Option<usize>,
+    /// cos and sin of the DH twist alpha.
+    pub cos_alpha: f64,
+    pub sin_alpha: f64,
+    /// DH theta offset, rad (the whole theta of a fixed frame).
+    pub theta_offset: f64,
     /// `parent_R_i` at q = 0: `Rx(alpha) Rz(theta_offset)`.
     pub parent_rotation_fixed: Matrix3<f64>,
     /// Origin of frame i in the parent frame, m: `(a, -d sin(alpha), d cos(alpha))`.
     pub parent_translation: Vector3<f64>,
+    /// Whether `parent_translation` is zero (frames sharing a joint centre).
+    pub at_parent_origin: bool,
     /// Total mass moving with this frame, kg.
     pub mass: f64,
     /// Its centre of mass in this frame, m.
@@ -40,17 +47,31 @@ pub struct Link {
 }
 
 impl Link {
-    /// `parent_R_i` for joint angle `q` (rad): the fixed part times `Rz(q)`.
+    /// DH theta of this frame for the joint angles `q`, rad.
     #[inline]
-    pub fn parent_rotation(&self, q: f64) -> Matrix3<f64> {
-        if self.q_index.is_none() {
-            return self.parent_rotation_fixed;
+    pub fn theta(&self, q: &[f64]) -> f64 {
+        match self.q_index {
+            Some(k) => self.theta_offset + q[k],
+            None => self.theta_offset,
         }
-        let (s, c) = q.sin_cos();
-        let r = &self.parent_rotation_fixed;
-        let c0 = r.column(0);
-        let c1 = r.column(1);
-        Matrix3::from_columns(&[c0 * c + c1 * s, c1 * c - c0 * s, r.column(2).into_owned()])
+    }
+
+    /// `parent_R_i^T v`: a parent-frame vector in frame i, for theta with `(c, s)`.
+    #[inline]
+    pub fn to_child(&self, (c, s): (f64, f64), v: &Vector3<f64>) -> Vector3<f64> {
+        let (ca, sa) = (self.cos_alpha, self.sin_alpha);
+        let uy = ca * v.y + sa * v.z;
+        let uz = ca * v.z - sa * v.y;
+        Vector3::new(c * v.x + s * uy, c * uy - s * v.x, uz)
+    }
+
+    /// `parent_R_i v`: a frame-i vector in the parent frame, for theta with `(c, s)`.
+    #[inline]
+    pub fn to_parent(&self, (c, s): (f64, f64), v: &Vector3<f64>) -> Vector3<f64> {
+        let (ca, sa) = (self.cos_alpha, self.sin_alpha);
+        let ux = c * v.x - s * v.y;
+        let uy = s * v.x + c * v.y;
+        Vector3::new(ux, ca * uy - sa * v.z, sa * uy + ca * v.z)
     }
 }
 
@@ -165,8 +186,12 @@ impl Model {
         links.push(Link {
             parent: 0,
             q_index: None,
+            cos_alpha: 1.0,
+            sin_alpha: 0.0,
+            theta_offset: 0.0,
             parent_rotation_fixed: Matrix3::identity(),
             parent_translation: Vector3::zeros(),
+            at_parent_origin: true,
             mass: 0.0,
             com: Vector3::zeros(),
             inertia_com: Matrix3::zeros(),
@@ -189,11 +214,16 @@ impl Model {
             });
             let r = Rotation3::from_axis_angle(&Vector3::x_axis(), alpha)
                 * Rotation3::from_axis_angle(&Vector3::z_axis(), theta);
+            let translation = Vector3::new(a, -d * alpha.sin(), d * alpha.cos());
             links.push(Link {
                 parent: f.parent,
                 q_index,
+                cos_alpha: alpha.cos(),
+                sin_alpha: alpha.sin(),
+                theta_offset: theta,
                 parent_rotation_fixed: *r.matrix(),
-                parent_translation: Vector3::new(a, -d * alpha.sin(), d * alpha.cos()),
+                parent_translation: translation,
+                at_parent_origin: translation == Vector3::zeros(),
                 mass: 0.0,
                 com: Vector3::zeros(),
                 inertia_com: Matrix3::zeros(),
