@@ -31,7 +31,7 @@ pub enum Command {
     Dynamics(crate::batch::DynamicsArgs),
     /// Run a synthetic 10 kg squat lift through the Newton-Euler core and report the
     /// L5/S1 peaks next to the paper's table 7.
-    Demo(crate::batch::DemoArgs),
+    Demo(crate::demo::DemoArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -162,7 +162,7 @@ pub fn run(cli: Cli) -> Result<()> {
             }
         },
         Command::Dynamics(args) => crate::batch::run_dynamics(&args),
-        Command::Demo(args) => crate::batch::run_demo(&args),
+        Command::Demo(args) => crate::demo::run_demo(&args),
     }
 }
 

@@ -16,10 +16,16 @@ fn urdf_names_links_after_dh_frames_and_joints_after_variables() {
     let model = paper();
     let urdf = to_urdf(&model);
     for i in 0..model.n_frames() {
-        assert!(urdf.contains(&format!("<link name=\"frame_{i}\">")), "link frame_{i}");
+        assert!(
+            urdf.contains(&format!("<link name=\"frame_{i}\">")),
+            "link frame_{i}"
+        );
     }
     for &f in &model.variable_frames {
-        assert!(urdf.contains(&format!("<joint name=\"q_{f}\" type=\"revolute\">")), "joint q_{f}");
+        assert!(
+            urdf.contains(&format!("<joint name=\"q_{f}\" type=\"revolute\">")),
+            "joint q_{f}"
+        );
     }
     assert_eq!(urdf.matches("type=\"revolute\"").count(), 38);
     assert_eq!(urdf.matches("type=\"fixed\"").count(), 10);
@@ -74,7 +80,10 @@ fn pinocchio_loads_the_urdf_as_the_same_tree_with_the_same_dynamics() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     println!("{stdout}");
-    assert!(out.status.success(), "Pinocchio disagrees or failed:\n{stdout}\n{stderr}");
+    assert!(
+        out.status.success(),
+        "Pinocchio disagrees or failed:\n{stdout}\n{stderr}"
+    );
     let report: Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(report["njoints"], 38);
 }
