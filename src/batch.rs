@@ -74,11 +74,7 @@ pub struct BatchReport {
     pub skipped: Vec<RowError>,
 }
 
-fn parse_header(
-    model: &Model,
-    header: &csv::StringRecord,
-    file: &str,
-) -> Result<Vec<Column>, BatchError> {
+fn parse_header(model: &Model, header: &csv::StringRecord, file: &str) -> Result<Vec<Column>, BatchError> {
     let err = |message: String| BatchError::Header {
         file: file.to_string(),
         message,
@@ -118,14 +114,14 @@ fn parse_header(
             None
         };
         match col {
-            Some(c) if columns.contains(&c) => return Err(err(format!("column {} `{name}` appears twice", pos + 1))),
-            Some(c) => columns.push(c),
-            None => {
-                return Err(err(format!(
-                    "column {} `{name}` is not time, q_/qd_/qdd_<variable frame>, a0_*, w0_*, wd0_* or load_kg",
-                    pos + 1
-                )))
+            Some(c) if columns.contains(&c) => {
+                return Err(err(format!("column {} `{name}` appears twice", pos + 1)))
             }
+            Some(c) => columns.push(c),
+            None => return Err(err(format!(
+                "column {} `{name}` is not time, q_/qd_/qdd_<variable frame>, a0_*, w0_*, wd0_* or load_kg",
+                pos + 1
+            ))),
         }
     }
     if columns.first() != Some(&Column::Time) {
@@ -281,16 +277,13 @@ pub fn run(
 
 pub fn run_dynamics(args: &DynamicsArgs) -> Result<()> {
     if !(args.load_kg.is_finite() && args.load_kg >= 0.0) {
-        bail!(
-            "--load-kg {}: must be a non-negative number of kg",
-            args.load_kg
-        );
+        bail!("--load-kg {}: must be a non-negative number of kg", args.load_kg);
     }
     let model = args.body.build()?;
     let file = args.input.display().to_string();
     let input = std::fs::File::open(&args.input).with_context(|| format!("opening {file}"))?;
-    let output = std::fs::File::create(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
+    let output =
+        std::fs::File::create(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
     let report = run(
         &model,
         std::io::BufReader::new(input),
@@ -302,10 +295,7 @@ pub fn run_dynamics(args: &DynamicsArgs) -> Result<()> {
         if e.column.is_empty() {
             eprintln!("{file}:{}: skipped: {}", e.line, e.message);
         } else {
-            eprintln!(
-                "{file}:{}: column `{}`: skipped: {}",
-                e.line, e.column, e.message
-            );
+            eprintln!("{file}:{}: column `{}`: skipped: {}", e.line, e.column, e.message);
         }
     }
     eprintln!(

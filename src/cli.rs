@@ -125,9 +125,9 @@ impl BodyArgs {
         };
         if let Some(mut subject) = subject {
             for spec in &self.lengths {
-                let (name, value) = spec.split_once('=').with_context(|| {
-                    format!("--length {spec}: expected NAME=METRES, e.g. l27=0.31")
-                })?;
+                let (name, value) = spec
+                    .split_once('=')
+                    .with_context(|| format!("--length {spec}: expected NAME=METRES, e.g. l27=0.31"))?;
                 let metres: f64 = value
                     .trim()
                     .parse()
@@ -144,19 +144,16 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Model { command } => match command {
             ModelCommand::Show { body } => show(&body.build()?, &mut std::io::stdout().lock()),
-            ModelCommand::Export {
-                body,
-                format,
-                output,
-            } => {
+            ModelCommand::Export { body, format, output } => {
                 let model = body.build()?;
                 let text = match format {
                     ExportFormat::Urdf => urdf::to_urdf(&model),
                     ExportFormat::Toml => model.file.to_toml(),
                 };
                 match output {
-                    Some(path) => std::fs::write(&path, text)
-                        .with_context(|| format!("writing {}", path.display())),
+                    Some(path) => {
+                        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+                    }
                     None => Ok(std::io::stdout().lock().write_all(text.as_bytes())?),
                 }
             }
@@ -182,9 +179,7 @@ fn show(model: &Model, out: &mut impl Write) -> Result<()> {
             s.stature_m,
             s.mass_kg,
             s.sex,
-            s.age_years
-                .map(|a| format!(", {a} years"))
-                .unwrap_or_default()
+            s.age_years.map(|a| format!(", {a} years")).unwrap_or_default()
         )?;
     }
     writeln!(
@@ -237,11 +232,7 @@ fn show(model: &Model, out: &mut impl Write) -> Result<()> {
     if let Some(s) = &model.file.subject {
         let diff = total - s.mass_kg;
         if diff.abs() > 1e-9 {
-            write!(
-                out,
-                " ({diff:+.3} kg against the subject's {:.2} kg",
-                s.mass_kg
-            )?;
+            write!(out, " ({diff:+.3} kg against the subject's {:.2} kg", s.mass_kg)?;
             if s.name == "paper" {
                 write!(out, ": the paper's table 3 applies its ratios to 80 kg")?;
             }

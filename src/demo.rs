@@ -106,9 +106,8 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
         "L5/S1 absolute peak", "N m", "at s", "paper table 7"
     );
     for (k, n) in names.iter().enumerate() {
-        let reference = table_7(movement.name).map_or("-".to_string(), |r| {
-            format!("{:.0} +- {:.0}", r[k].0, r[k].1)
-        });
+        let reference =
+            table_7(movement.name).map_or("-".to_string(), |r| format!("{:.0} +- {:.0}", r[k].0, r[k].1));
         println!(
             "{:<22} {:>12.1} {:>8.2}   {:>16}",
             n,
@@ -123,7 +122,11 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
         busy.as_secs_f64() * 1e6 / frames as f64
     );
     if let Some(p) = &args.states {
-        println!("joint states written to {} (replay with `ergostream dynamics --input {} --output loads.csv`)", p.display(), p.display());
+        println!(
+            "joint states written to {} (replay with `ergostream dynamics --input {} --output loads.csv`)",
+            p.display(),
+            p.display()
+        );
     }
     Ok(())
 }

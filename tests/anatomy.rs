@@ -52,10 +52,7 @@ fn shoulders_elbows_wrists() {
     // Both arms abducted to horizontal: palms face down, the hands droop palm-ward.
     let m = named(&[(27, -90.0), (37, 90.0)]);
     for side in ["right", "left"] {
-        assert!(
-            m(&format!("{side}_shoulder_abduction")) > 5.0,
-            "{side} abduction"
-        );
+        assert!(m(&format!("{side}_shoulder_abduction")) > 5.0, "{side} abduction");
         assert!(
             m(&format!("{side}_wrist_flexion")) < -0.1,
             "{side}: the hand is held by an extension moment"

@@ -30,9 +30,7 @@ fn model_show_lists_frames_segments_and_masses() {
     assert!(out.contains("49 frames, 38 joint variables"), "{out}");
     assert!(out.contains("total mass 80.020 kg"), "{out}");
     assert!(out.contains("l5s1_extension"));
-    let o = ergostream(&[
-        "model", "show", "--height", "1.80", "--mass", "75", "--sex", "f",
-    ]);
+    let o = ergostream(&["model", "show", "--height", "1.80", "--mass", "75", "--sex", "f"]);
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
     assert!(out.contains("total mass 75.000 kg (= body mass)"), "{out}");
@@ -71,12 +69,7 @@ fn model_export_writes_urdf_and_toml_that_load_again() {
         toml.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{:?}", text(&o));
-    let (out, err) = text(&ergostream(&[
-        "model",
-        "show",
-        "--model",
-        toml.to_str().unwrap(),
-    ]));
+    let (out, err) = text(&ergostream(&["model", "show", "--model", toml.to_str().unwrap()]));
     assert!(out.contains("total mass 90.000 kg"), "{out}{err}");
 }
 
@@ -146,9 +139,7 @@ fn bad_rows_are_reported_by_line_and_column_and_the_rest_is_kept() {
     assert!(!o.status.success());
     let b = bad.display();
     assert!(
-        err.contains(&format!(
-            "{b}:6: column `q_21`: skipped: `abc` is not a number"
-        )),
+        err.contains(&format!("{b}:6: column `q_21`: skipped: `abc` is not a number")),
         "{err}"
     );
     assert!(
@@ -206,17 +197,25 @@ fn bad_arguments_are_refused_clearly() {
     ]));
     assert!(err.contains("mass = -3"), "{err}");
     let (_, err) = text(&ergostream(&["model", "show", "--length", "l27=abc"]));
-    assert!(
-        err.contains("l27=abc") && err.contains("not a number"),
-        "{err}"
-    );
+    assert!(err.contains("l27=abc") && err.contains("not a number"), "{err}");
     let (_, err) = text(&ergostream(&["demo", "--task", "juggle"]));
     assert!(err.contains("unknown task `juggle`"), "{err}");
-    let (_, err) = text(&ergostream(&[
-        "model",
-        "show",
-        "--model",
-        "/nonexistent.toml",
-    ]));
+    let (_, err) = text(&ergostream(&["model", "show", "--model", "/nonexistent.toml"]));
     assert!(err.contains("/nonexistent.toml: cannot read"), "{err}");
+}
+
+#[test]
+fn the_shipped_replay_file_replays_without_a_skipped_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("replay_data/squat_symmetric_close_states.csv");
+    let loads = dir.path().join("loads.csv");
+    let o = ergostream(&[
+        "dynamics",
+        "--input",
+        input.to_str().unwrap(),
+        "--output",
+        loads.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{:?}", text(&o));
+    assert_eq!(csv::Reader::from_path(&loads).unwrap().records().count(), 451);
 }

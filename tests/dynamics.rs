@@ -54,13 +54,7 @@ fn standing_pose_reproduces_table_2_geometry() {
 }
 
 /// Random posture within +-`amp` rad, rates and accelerations within the given bounds.
-fn random_state(
-    model: &Model,
-    rng: &mut rand_chacha::ChaCha8Rng,
-    amp: f64,
-    rate: f64,
-    acc: f64,
-) -> State {
+fn random_state(model: &Model, rng: &mut rand_chacha::ChaCha8Rng, amp: f64, rate: f64, acc: f64) -> State {
     let mut s = State::new(model);
     for k in 0..model.nv() {
         s.q[k] = rng.gen_range(-amp..amp);
@@ -112,9 +106,7 @@ fn frozen_posture_matches_rigid_body_closed_form_for_every_subtree() {
                 let r = b.com;
                 let a_minus_g = a0 + wd0.cross(&r) + w0.cross(&w0.cross(&r));
                 f += a_minus_g * b.mass;
-                n += (r - p).cross(&(a_minus_g * b.mass))
-                    + b.inertia * wd0
-                    + w0.cross(&(b.inertia * w0));
+                n += (r - p).cross(&(a_minus_g * b.mass)) + b.inertia * wd0 + w0.cross(&(b.inertia * w0));
             }
             if model.is_in_subtree(ext.frame, i) {
                 let pe = data.world_from_frame[ext.frame];
@@ -162,10 +154,7 @@ fn static_l5s1_balances_the_weights_above_it() {
         assert!((l5s1.rotation * data.force[21] + weight).norm() < 1e-9);
         assert!((l5s1.rotation * data.moment[21] + moment).norm() < 1e-9);
         let mass_above: f64 = above.iter().map(|b| b.mass).sum();
-        assert!(
-            (mass_above - (35.2 + 5.76 + 2.0 * (2.16 + 1.21 + 0.5) + state.hand_load_kg)).abs()
-                < 1e-9
-        );
+        assert!((mass_above - (35.2 + 5.76 + 2.0 * (2.16 + 1.21 + 0.5) + state.hand_load_kg)).abs() < 1e-9);
     }
 }
 
@@ -244,12 +233,7 @@ fn joint_power_equals_rate_of_change_of_energy() {
             state.hand_load_kg = load;
             traj.at(t, &mut state);
             rnea(&model, &mut data, &state).unwrap();
-            let power: f64 = data
-                .tau
-                .iter()
-                .zip(&state.qd)
-                .map(|(tau, qd)| tau * qd)
-                .sum();
+            let power: f64 = data.tau.iter().zip(&state.qd).map(|(tau, qd)| tau * qd).sum();
             // Five-point derivative of the energy.
             let hh = 1e-3;
             let e = |dt: f64| energy(&model, &traj, t + dt, load, &g);
@@ -323,8 +307,7 @@ fn mirrored_postures_give_mirrored_loads() {
         let get = |d: &Data, n: &str| d.named_output(&model, n).unwrap();
         for joint in ["l5s1", "neck"] {
             assert!(
-                (get(&a, &format!("{joint}_extension")) - get(&b, &format!("{joint}_extension")))
-                    .abs()
+                (get(&a, &format!("{joint}_extension")) - get(&b, &format!("{joint}_extension"))).abs()
                     < 1e-9
             );
             for c in ["lateral_flexion", "twist"] {
@@ -334,16 +317,11 @@ fn mirrored_postures_give_mirrored_loads() {
         }
         let mut compared = 0;
         for o in model.outputs.iter().filter(|o| {
-            o.name.starts_with("right_")
-                && model.joints[o.joint].valid == ergostream::model::Validity::Always
+            o.name.starts_with("right_") && model.joints[o.joint].valid == ergostream::model::Validity::Always
         }) {
             let left = o.name.replacen("right_", "left_", 1);
             let (r, l) = (get(&a, &o.name), get(&b, &left));
-            assert!(
-                (r - l).abs() < 1e-9,
-                "{}: {r} vs mirrored {left}: {l}",
-                o.name
-            );
+            assert!((r - l).abs() < 1e-9, "{}: {r} vs mirrored {left}: {l}", o.name);
             compared += 1;
         }
         assert_eq!(compared, 9);
@@ -367,11 +345,7 @@ fn seed003_pendulum_hand_calculation() {
         (pi / 4.0, fast, 0.4448),
         (pi / 2.0, fast, 0.5435),
     ];
-    let (m, l, i) = (
-        0.488,
-        0.3624 * 0.19422,
-        0.488 * (0.288 * 0.19422f64).powi(2),
-    );
+    let (m, l, i) = (0.488, 0.3624 * 0.19422, 0.488 * (0.288 * 0.19422f64).powi(2));
     for (theta, acc, hand) in rows {
         let mut s = State::new(&model);
         s.q[0] = theta;
@@ -383,10 +357,7 @@ fn seed003_pendulum_hand_calculation() {
             "theta {theta}, theta'' {acc}: {tau} vs hand calculation {hand}"
         );
         let exact = (i + m * l * l) * acc + m * STANDARD_GRAVITY * l * theta.sin();
-        assert!(
-            (tau - exact).abs() < 1e-12,
-            "equation 14: {exact}, rnea {tau}"
-        );
+        assert!((tau - exact).abs() < 1e-12, "equation 14: {exact}, rnea {tau}");
     }
 }
 
@@ -397,31 +368,25 @@ fn seed003_arm_statics() {
     let mut data = Data::new(&model);
     let mut s = State::new(&model);
     forward_kinematics(&model, &mut data, &s.q, &Pose::identity());
-    let down =
-        (data.world_from_frame[15].translation - data.world_from_frame[1].translation).normalize();
+    let down = (data.world_from_frame[15].translation - data.world_from_frame[1].translation).normalize();
     assert!(
         (down + Vector3::y()).norm() < 1e-12,
         "arm hangs along -y at q = 0"
     );
     rnea(&model, &mut data, &s).unwrap();
     for (k, tau) in data.tau.iter().enumerate() {
-        assert!(
-            tau.abs() < 1e-12,
-            "hanging arm: joint {} torque {tau}",
-            k + 1
-        );
+        assert!(tau.abs() < 1e-12, "hanging arm: joint {} torque {tau}", k + 1);
     }
     // Shoulder flexion by 90 degrees: the arm points along +x, horizontal.
     s.q[0] = std::f64::consts::FRAC_PI_2;
     forward_kinematics(&model, &mut data, &s.q, &Pose::identity());
-    let dir =
-        (data.world_from_frame[15].translation - data.world_from_frame[1].translation).normalize();
+    let dir = (data.world_from_frame[15].translation - data.world_from_frame[1].translation).normalize();
     assert!((dir - Vector3::x()).norm() < 1e-12);
     rnea(&model, &mut data, &s).unwrap();
     let (lua, lfa, lh) = (0.174 * 1.8, 0.156 * 1.8, 0.1079 * 1.8);
     let (mua, mfa, mh) = (0.0271 * 80.0, 0.0162 * 80.0, 0.0061 * 80.0);
-    let expected = STANDARD_GRAVITY
-        * (mua * 0.5772 * lua + mfa * (lua + 0.4574 * lfa) + mh * (lua + lfa + 0.3624 * lh));
+    let expected =
+        STANDARD_GRAVITY * (mua * 0.5772 * lua + mfa * (lua + 0.4574 * lfa) + mh * (lua + lfa + 0.3624 * lh));
     assert!(
         (data.tau[0] - expected).abs() < 1e-12,
         "horizontal arm: {} vs {expected}",
@@ -439,10 +404,7 @@ fn rnea_rejects_mismatched_states() {
     let mut s = State::new(&model);
     s.qd.pop();
     let e = rnea(&model, &mut data, &s).unwrap_err().to_string();
-    assert!(
-        e.contains("qd") && e.contains("37") && e.contains("38"),
-        "{e}"
-    );
+    assert!(e.contains("qd") && e.contains("37") && e.contains("38"), "{e}");
     let mut s = State::new(&model);
     s.external.push(ExternalWrench {
         frame: 49,

@@ -22,9 +22,7 @@ fn paper_model_has_38_variables_and_the_fixed_frames_of_table_1() {
     let model = paper();
     assert_eq!(model.n_frames(), 49);
     assert_eq!(model.nv(), 38);
-    let fixed: Vec<usize> = (1..49)
-        .filter(|&f| model.links[f].q_index.is_none())
-        .collect();
+    let fixed: Vec<usize> = (1..49).filter(|&f| model.links[f].q_index.is_none()).collect();
     // Auxiliary frames 10, 24, 29, 30, 39, 40 and end frames 20, 34, 44, 48 (section 2.1).
     assert_eq!(fixed, vec![10, 20, 24, 29, 30, 34, 39, 40, 44, 48]);
     for (f, parent) in [(11, 10), (21, 10), (25, 24), (35, 24), (45, 24)] {
@@ -41,9 +39,7 @@ fn smallest_principal_moment_lies_along_each_segment() {
     ] {
         for s in &model.segments {
             let (moments, axes) = inertia::principal(&s.inertia_com);
-            let long = s
-                .long_axis
-                .expect("every paper segment names its long axis");
+            let long = s.long_axis.expect("every paper segment names its long axis");
             let along = axes.column(0).dot(&long).abs();
             assert!(
                 along > 1.0 - 1e-12,
@@ -149,10 +145,7 @@ fn subject_errors_name_the_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("height") && e.contains("-1.7"), "{e}");
-    let e = Subject::paper()
-        .with_length("l99", 0.3)
-        .unwrap_err()
-        .to_string();
+    let e = Subject::paper().with_length("l99", 0.3).unwrap_err().to_string();
     assert!(e.contains("l99"), "{e}");
     let mut file = ModelFile::parse(paper_text(), "paper").unwrap();
     let e = Subject::from_anthropometrics(1.0, 70.0, Sex::Male)

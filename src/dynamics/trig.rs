@@ -41,9 +41,7 @@ pub fn sin_cos_many(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
         let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
         let hz = 0.5 * z;
         let w = 1.0 - hz;
-        let c = w
-            + (((1.0 - w) - hz)
-                + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+        let c = w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
         // Quadrant n = k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s).
         let swap = 0u64.wrapping_sub(quadrant & 1);
         let (sb, cb) = (s.to_bits(), c.to_bits());
@@ -65,9 +63,7 @@ mod tests {
 
     #[test]
     fn matches_the_standard_library() {
-        let x: Vec<f64> = (0..600_000)
-            .map(|i| -220.0 + i as f64 * 0.000_733)
-            .collect();
+        let x: Vec<f64> = (0..600_000).map(|i| -220.0 + i as f64 * 0.000_733).collect();
         let (mut s, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()]);
         sin_cos_many(&x, &mut s, &mut c);
         let mut worst: f64 = 0.0;

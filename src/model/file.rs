@@ -229,10 +229,7 @@ impl fmt::Display for Problem {
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     #[error("{file}: cannot read: {source}")]
-    Io {
-        file: String,
-        source: std::io::Error,
-    },
+    Io { file: String, source: std::io::Error },
     #[error("{file}:{line}:{column}: {message}")]
     Syntax {
         file: String,
@@ -241,10 +238,7 @@ pub enum ModelError {
         message: String,
     },
     #[error("{file}: invalid model:\n{}", problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
-    Invalid {
-        file: String,
-        problems: Vec<Problem>,
-    },
+    Invalid { file: String, problems: Vec<Problem> },
     #[error("unknown model preset `{0}` (known: {known})", known = super::PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", "))]
     UnknownPreset(String),
 }
@@ -323,9 +317,7 @@ impl ModelFile {
                 push(
                     item.clone(),
                     "id",
-                    format!(
-                        "must be in 1..={n} (frame 0 is the implicit base; ids are contiguous)"
-                    ),
+                    format!("must be in 1..={n} (frame 0 is the implicit base; ids are contiguous)"),
                 );
             }
             if !seen_ids.insert(f.id) {
@@ -344,11 +336,7 @@ impl ModelFile {
             if f.name.trim().is_empty() {
                 push(item.clone(), "name", "empty name".into());
             } else if !names.insert(f.name.clone()) {
-                push(
-                    item.clone(),
-                    "name",
-                    format!("name `{}` is used twice", f.name),
-                );
+                push(item.clone(), "name", format!("name `{}` is used twice", f.name));
             }
             for (field, s) in [
                 ("alpha", &f.alpha),
@@ -446,11 +434,7 @@ impl ModelFile {
                     );
                 }
                 if o.sign != 1.0 && o.sign != -1.0 {
-                    push(
-                        item.clone(),
-                        &field,
-                        format!("sign {} is not 1 or -1", o.sign),
-                    );
+                    push(item.clone(), &field, format!("sign {} is not 1 or -1", o.sign));
                 }
             }
         }

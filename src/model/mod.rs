@@ -202,12 +202,7 @@ impl Model {
             variable: None,
         });
         for f in specs {
-            let (alpha, a, theta, d) = (
-                eval(&f.alpha),
-                eval(&f.a),
-                eval(&f.theta_offset),
-                eval(&f.d),
-            );
+            let (alpha, a, theta, d) = (eval(&f.alpha), eval(&f.a), eval(&f.theta_offset), eval(&f.d));
             let q_index = f.q.as_ref().map(|_| {
                 variable_frames.push(f.id);
                 variable_frames.len() - 1
@@ -273,8 +268,8 @@ impl Model {
                 .sum();
             link.mass = mass;
             link.com = com;
-            link.inertia_com = about_origin
-                - mass * (Matrix3::identity() * com.norm_squared() - com * com.transpose());
+            link.inertia_com =
+                about_origin - mass * (Matrix3::identity() * com.norm_squared() - com * com.transpose());
         }
 
         let mut joints = Vec::new();

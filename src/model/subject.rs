@@ -253,7 +253,9 @@ pub enum SubjectError {
     UnknownLength(String),
     #[error("the segment lengths stack to {stack_m:.3} m from the ground to C1, above the stature {stature_m:.3} m")]
     TooTall { stack_m: f64, stature_m: f64 },
-    #[error("model `{0}` is not the paper's whole-body model (frame {1} missing); subjects apply to it only")]
+    #[error(
+        "model `{0}` is not the paper's whole-body model (frame {1} missing); subjects apply to it only"
+    )]
     WrongModel(String, usize),
 }
 
@@ -288,11 +290,7 @@ impl Subject {
     }
 
     /// Anyone, from stature (m), mass (kg) and sex.
-    pub fn from_anthropometrics(
-        stature_m: f64,
-        mass_kg: f64,
-        sex: Sex,
-    ) -> Result<Self, SubjectError> {
+    pub fn from_anthropometrics(stature_m: f64, mass_kg: f64, sex: Sex) -> Result<Self, SubjectError> {
         for (field, value) in [("height", stature_m), ("mass", mass_kg)] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(SubjectError::NotPositive {
@@ -358,10 +356,8 @@ impl Subject {
                 stature_m: self.stature_m,
             });
         }
-        let paper_lengths: BTreeMap<String, f64> = PAPER_LENGTHS
-            .iter()
-            .map(|(n, v)| (n.to_string(), *v))
-            .collect();
+        let paper_lengths: BTreeMap<String, f64> =
+            PAPER_LENGTHS.iter().map(|(n, v)| (n.to_string(), *v)).collect();
         let paper_vertex = PAPER_STATURE_M
             - ["l3", "l6", "l21", "l23", "l44", "l47"]
                 .iter()
@@ -371,8 +367,7 @@ impl Subject {
         let mut segments = Vec::with_capacity(PLACEMENTS.len());
         for p in PLACEMENTS {
             let left = p.name.starts_with("left");
-            let pick =
-                |right: &'static str, left_name: &'static str| if left { left_name } else { right };
+            let pick = |right: &'static str, left_name: &'static str| if left { left_name } else { right };
             // Proximal and distal ends of the segment along its long axis, m.
             let ends = |l: &dyn Fn(&str) -> f64, vertex: f64| -> (f64, f64) {
                 match p.kind {

@@ -11,11 +11,7 @@ use super::Model;
 pub fn rpy(r: &Matrix3<f64>) -> [f64; 3] {
     let pitch = (-r[(2, 0)]).atan2((r[(0, 0)].powi(2) + r[(1, 0)].powi(2)).sqrt());
     if pitch.cos() > 1e-9 {
-        [
-            r[(2, 1)].atan2(r[(2, 2)]),
-            pitch,
-            r[(1, 0)].atan2(r[(0, 0)]),
-        ]
+        [r[(2, 1)].atan2(r[(2, 2)]), pitch, r[(1, 0)].atan2(r[(0, 0)])]
     } else {
         // cos(pitch) = 0: only roll - yaw (or roll + yaw) is defined; take yaw = 0.
         [(-r[(1, 2)]).atan2(r[(1, 1)]), pitch, 0.0]
@@ -118,10 +114,7 @@ mod tests {
                 .matrix();
                 let [ro, pi, ya] = rpy(&r);
                 let back = Rotation3::from_euler_angles(ro, pi, ya);
-                assert!(
-                    (back.matrix() - r).norm() < 1e-12,
-                    "alpha {alpha} theta {theta}"
-                );
+                assert!((back.matrix() - r).norm() < 1e-12, "alpha {alpha} theta {theta}");
             }
         }
     }

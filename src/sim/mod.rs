@@ -53,9 +53,7 @@ impl Movement {
         } else {
             0.0
         };
-        let angle = |kf: &Keyframe, frame: usize| {
-            kf.q.iter().find(|(f, _)| *f == frame).map_or(0.0, |p| p.1)
-        };
+        let angle = |kf: &Keyframe, frame: usize| kf.q.iter().find(|(f, _)| *f == frame).map_or(0.0, |p| p.1);
         for (idx, &frame) in model.variable_frames.iter().enumerate() {
             let (q0, q1) = (angle(a, frame), angle(b, frame));
             state.q[idx] = q0 + (q1 - q0) * s;
