@@ -108,20 +108,16 @@ fn parse_header(model: &Model, header: &csv::StringRecord, file: &str) -> Result
             Some(Column::BaseAcc(a))
         } else if let Some(a) = name.strip_prefix("wd0_").and_then(axis) {
             Some(Column::BaseAngAcc(a))
-        } else if let Some(a) = name.strip_prefix("w0_").and_then(axis) {
-            Some(Column::BaseVel(a))
         } else {
-            None
+            name.strip_prefix("w0_").and_then(axis).map(Column::BaseVel)
         };
+        let known = "time, q_/qd_/qdd_<variable frame>, a0_*, w0_*, wd0_* or load_kg";
         match col {
             Some(c) if columns.contains(&c) => {
-                return Err(err(format!("column {} `{name}` appears twice", pos + 1)))
+                return Err(err(format!("column {} `{name}` appears twice", pos + 1)));
             }
             Some(c) => columns.push(c),
-            None => return Err(err(format!(
-                "column {} `{name}` is not time, q_/qd_/qdd_<variable frame>, a0_*, w0_*, wd0_* or load_kg",
-                pos + 1
-            ))),
+            None => return Err(err(format!("column {} `{name}` is not {known}", pos + 1))),
         }
     }
     if columns.first() != Some(&Column::Time) {

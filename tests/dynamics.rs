@@ -416,3 +416,22 @@ fn rnea_rejects_mismatched_states() {
         .to_string()
         .contains("frame 49"));
 }
+
+/// Standing still, the ground carries the whole body: the base wrench is the weight
+/// and its moment about the toe, from the whole-body centre of mass.
+#[test]
+fn ground_reaction_on_the_base_balances_the_whole_body() {
+    let model = paper();
+    let mut data = Data::new(&model);
+    let mut rng = rng(13);
+    let g = Vector3::new(0.0, -STANDARD_GRAVITY, 0.0);
+    for _ in 0..50 {
+        let state = random_state(&model, &mut rng, 1.0, 0.0, 0.0);
+        rnea(&model, &mut data, &state).unwrap();
+        forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
+        let mass = model.total_mass();
+        let com = ergostream::dynamics::kinematics::body_com_world(&model, &data);
+        assert!((data.force[0] + g * mass).norm() < 1e-9);
+        assert!((data.moment[0] + com.cross(&(g * mass))).norm() < 1e-9);
+    }
+}

@@ -269,7 +269,7 @@ pub struct Subject {
     pub mass_kg: f64,
     pub sex: Sex,
     pub age_years: Option<f64>,
-    /// The paper's subject keeps tables 3 and 4 as printed.
+    /// The paper's subject keeps table 3's masses as printed.
     paper: bool,
     /// Measured lengths (m) replacing the scaled ones.
     measured: BTreeMap<String, f64>,
@@ -321,7 +321,6 @@ impl Subject {
                 value: metres,
             });
         }
-        self.paper = false;
         self.measured.insert(name.into(), metres);
         Ok(self)
     }
@@ -401,13 +400,9 @@ impl Subject {
             com[ax] = proximal + com_frac * (distal - proximal);
             let (inertia, inertia_axes, source) = match p.kind.paper_inertia() {
                 Some(table) => {
-                    let scale = if self.paper {
-                        1.0
-                    } else {
-                        let (a, b) = ends(&|n| paper_lengths[n], paper_vertex);
-                        let paper_len = (b - a).abs();
-                        (mass / paper_kg) * (len / paper_len).powi(2)
-                    };
+                    // m L^2 relative to the paper's subject: exactly 1 for that subject.
+                    let (a, b) = ends(&|n| paper_lengths[n], paper_vertex);
+                    let scale = (mass / paper_kg) * (len / (b - a).abs()).powi(2);
                     let axes = if matches!(p.kind, Kind::Torso | Kind::Head) {
                         // Table 4 gives these in an anatomical frame (x anterior, y superior,
                         // z right); frames 23 and 47 have x up, y right, z forward.
@@ -423,7 +418,7 @@ impl Subject {
                             ..Default::default()
                         },
                         axes,
-                        if self.paper {
+                        if scale == 1.0 {
                             "mass: paper table 3; inertia: paper table 4; centre of mass: de Leva (1996)"
                         } else {
                             "mass: paper table 3 ratio; inertia: paper table 4 scaled by m L^2; centre of mass: de Leva (1996)"
