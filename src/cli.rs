@@ -32,6 +32,31 @@ pub enum Command {
     /// Run a synthetic 10 kg squat lift through the Newton-Euler core and report the
     /// L5/S1 peaks next to the paper's table 7.
     Demo(crate::demo::DemoArgs),
+    /// Simulate 16-IMU suits on workers and publish them over iceoryx2.
+    Simulate(crate::simulate::SimulateArgs),
+    /// Print a topic of one subject (imu, truth) as it arrives.
+    Subscribe(crate::subscribe::SubscribeArgs),
+}
+
+/// Where processes meet over iceoryx2.
+#[derive(Debug, Clone, Args)]
+pub struct IpcArgs {
+    /// Shared-memory name prefix (default: $ERGOSTREAM_IPC_PREFIX, else `ergostream_`);
+    /// processes only see each other with the same prefix.
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// iceoryx2 configuration file (see deploy/iceoryx2.toml).
+    #[arg(long, value_name = "FILE")]
+    pub iceoryx2_config: Option<PathBuf>,
+}
+
+impl IpcArgs {
+    pub fn settings(&self) -> Result<crate::ipc::IpcSettings> {
+        Ok(crate::ipc::IpcSettings::new(
+            self.iceoryx2_config.as_deref(),
+            self.prefix.as_deref(),
+        )?)
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -160,6 +185,8 @@ pub fn run(cli: Cli) -> Result<()> {
         },
         Command::Dynamics(args) => crate::batch::run_dynamics(&args),
         Command::Demo(args) => crate::demo::run_demo(&args),
+        Command::Simulate(args) => crate::simulate::run(&args),
+        Command::Subscribe(args) => crate::subscribe::run(&args),
     }
 }
 

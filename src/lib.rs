@@ -7,7 +7,12 @@
 
 pub mod batch;
 pub mod cli;
+pub mod clock;
 pub mod demo;
 pub mod dynamics;
+pub mod ingest;
+pub mod ipc;
 pub mod model;
 pub mod sim;
+pub mod simulate;
+pub mod subscribe;

@@ -114,3 +114,96 @@ pub fn task(name: &str) -> Option<Movement> {
         load: Some((1.5, 3.4, 10.0)),
     })
 }
+
+/// Every movement `simulate` offers.
+pub const ALL_TASKS: &[&str] = &[
+    "squat-symmetric-close",
+    "stoop-symmetric-far",
+    "squat-asymmetric-close",
+    "stoop-asymmetric-close",
+    "stand",
+    "random",
+];
+
+/// A movement by name; `seed` shapes `random`. Lifting tasks and `random` start with
+/// `lead_in_s` of still N-pose (for calibration); `stand` is the N-pose throughout.
+pub fn movement(name: &str, seed: u64, lead_in_s: f64) -> Option<Movement> {
+    let mut m = match name {
+        "stand" => Movement {
+            name: "stand",
+            keyframes: vec![
+                Posture::default().keyframe(0.0),
+                Posture::default().keyframe(10.0),
+            ],
+            load: None,
+        },
+        "random" => random_movement(seed),
+        "squat-asymmetric-close" | "stoop-asymmetric-close" => {
+            let mut m = task(if name.starts_with("squat") {
+                "squat-symmetric-close"
+            } else {
+                "stoop-symmetric-far"
+            })?;
+            m.name = ALL_TASKS.iter().find(|t| **t == name)?;
+            // Set-down to the left: trunk turned and bent toward it, arms follow.
+            for k in &mut m.keyframes[6..8] {
+                k.q.extend([
+                    (22, 35.0 * DEG),
+                    (23, -10.0 * DEG),
+                    (46, 20.0 * DEG),
+                    (27, -15.0 * DEG),
+                    (37, 10.0 * DEG),
+                ]);
+            }
+            m
+        }
+        _ => task(name)?,
+    };
+    if lead_in_s > 0.0 && name != "stand" {
+        for k in &mut m.keyframes {
+            k.time_s += lead_in_s;
+        }
+        m.keyframes.insert(0, Posture::default().keyframe(0.0));
+        if let Some(load) = &mut m.load {
+            load.0 += lead_in_s;
+            load.1 += lead_in_s;
+        }
+    }
+    Some(m)
+}
+
+/// Smooth random movement: a new symmetric-stance posture every 1.5 s, within
+/// comfortable ranges of motion.
+fn random_movement(seed: u64) -> Movement {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut keyframes = vec![Posture::default().keyframe(0.0)];
+    for i in 1..=8 {
+        let knee = rng.gen_range(0.0..60.0);
+        let p = Posture {
+            ankle_dorsiflexion: knee * 0.4,
+            knee_flexion: knee,
+            hip_flexion: knee * 0.6 + rng.gen_range(0.0..40.0),
+            trunk_flexion: rng.gen_range(-10.0..40.0),
+            neck_flexion: rng.gen_range(-20.0..30.0),
+            shoulder_flexion: rng.gen_range(-20.0..100.0),
+            elbow_flexion: rng.gen_range(0.0..120.0),
+        };
+        let mut k = p.keyframe(1.5 * i as f64);
+        k.q.extend([
+            (22, rng.gen_range(-30.0..30.0) * DEG),
+            (23, rng.gen_range(-15.0..15.0) * DEG),
+            (27, rng.gen_range(-40.0..5.0) * DEG),
+            (37, rng.gen_range(-5.0..40.0) * DEG),
+            (32, rng.gen_range(-40.0..40.0) * DEG),
+            (42, rng.gen_range(-40.0..40.0) * DEG),
+        ]);
+        keyframes.push(k);
+    }
+    keyframes.push(Posture::default().keyframe(13.5));
+    Movement {
+        name: "random",
+        keyframes,
+        load: None,
+    }
+}

@@ -1,0 +1,256 @@
+//! Ingest: receive a subject's IMU stream, check every frame, hand valid ones on.
+//!
+//! Checks: finite numbers, unit quaternions, the sensor mask, sequence gaps (counted,
+//! frame kept), duplicates and reordering (dropped), timestamps that go backward or
+//! jump (dropped / counted). A stream that falls silent is reported lost; a publisher
+//! whose process died is reported dead; when frames come back (a new simulator or
+//! sensor host, whose sequence starts again) tracking restarts.
+
+use std::fmt;
+
+use ergostream_proto::{ImuFrame, N_SENSORS};
+use iceoryx2::prelude::*;
+
+use crate::ipc::{IpcError, StreamSubscriber, SOURCE_LOST_AFTER};
+
+/// A forward time step larger than this counts as a time jump, ns.
+pub const TIME_JUMP_NS: u64 = 1_000_000_000;
+/// A quaternion norm this far from 1 is not a rotation.
+pub const UNIT_TOLERANCE: f32 = 1e-3;
+
+/// Why a frame was not passed on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    NonFinite { sensor: usize, field: &'static str },
+    NotUnit { sensor: usize, norm: f32 },
+    UnknownSensors { mask: u32 },
+    Duplicate { sequence: u64 },
+    OutOfOrder { last: u64, got: u64 },
+    TimeBackward { last_ns: u64, got_ns: u64 },
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Rejection::NonFinite { sensor, field } => write!(f, "sensor {sensor}: `{field}` is not finite"),
+            Rejection::NotUnit { sensor, norm } => {
+                write!(f, "sensor {sensor}: quaternion norm {norm} is not 1")
+            }
+            Rejection::UnknownSensors { mask } => {
+                write!(f, "valid mask {mask:#x} names sensors beyond {N_SENSORS}")
+            }
+            Rejection::Duplicate { sequence } => write!(f, "sequence {sequence} received twice"),
+            Rejection::OutOfOrder { last, got } => write!(f, "sequence {got} after {last}"),
+            Rejection::TimeBackward { last_ns, got_ns } => {
+                write!(f, "timestamp {got_ns} ns before {last_ns} ns")
+            }
+        }
+    }
+}
+
+/// Running counts of what ingest saw.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct IngestCounts {
+    pub accepted: u64,
+    pub rejected: u64,
+    /// Frames missing between accepted ones (sequence gaps).
+    pub lost: u64,
+    pub time_jumps: u64,
+    /// Sensor samples missing from accepted frames.
+    pub missing_samples: u64,
+    /// Times a stream restarted (new publisher, sequence from the start).
+    pub restarts: u64,
+}
+
+/// Per-stream checks, cheap and allocation-free.
+#[derive(Debug, Default, Clone)]
+pub struct FrameCheck {
+    last_sequence: Option<u64>,
+    last_timestamp_ns: u64,
+    pub counts: IngestCounts,
+}
+
+impl FrameCheck {
+    /// Forget the stream's position (its source went away).
+    pub fn source_reset(&mut self) {
+        if self.last_sequence.is_some() {
+            self.counts.restarts += 1;
+        }
+        self.last_sequence = None;
+    }
+
+    /// Accepts or rejects one frame, updating the counts.
+    pub fn check(&mut self, frame: &ImuFrame) -> Result<(), Rejection> {
+        let r = self.inspect(frame);
+        match r {
+            Ok(()) => {
+                self.counts.accepted += 1;
+                self.counts.missing_samples += (N_SENSORS as u32 - frame.valid_mask.count_ones()) as u64;
+                self.last_sequence = Some(frame.sequence);
+                self.last_timestamp_ns = frame.timestamp_ns;
+            }
+            Err(_) => self.counts.rejected += 1,
+        }
+        r
+    }
+
+    fn inspect(&mut self, frame: &ImuFrame) -> Result<(), Rejection> {
+        if frame.valid_mask >> N_SENSORS != 0 {
+            return Err(Rejection::UnknownSensors {
+                mask: frame.valid_mask,
+            });
+        }
+        for (i, s) in frame.samples.iter().enumerate() {
+            if frame.valid_mask & (1 << i) == 0 {
+                continue;
+            }
+            for (field, values) in [
+                ("orientation_wxyz", &s.orientation_wxyz[..]),
+                ("free_acc_world", &s.free_acc_world[..]),
+                ("gyro_sensor", &s.gyro_sensor[..]),
+            ] {
+                if values.iter().any(|v| !v.is_finite()) {
+                    return Err(Rejection::NonFinite { sensor: i, field });
+                }
+            }
+            let norm = s.orientation_wxyz.iter().map(|v| v * v).sum::<f32>().sqrt();
+            if (norm - 1.0).abs() > UNIT_TOLERANCE {
+                return Err(Rejection::NotUnit { sensor: i, norm });
+            }
+        }
+        if let Some(last) = self.last_sequence {
+            if frame.sequence == last {
+                return Err(Rejection::Duplicate { sequence: last });
+            }
+            if frame.sequence < last {
+                return Err(Rejection::OutOfOrder {
+                    last,
+                    got: frame.sequence,
+                });
+            }
+            if frame.timestamp_ns < self.last_timestamp_ns {
+                return Err(Rejection::TimeBackward {
+                    last_ns: self.last_timestamp_ns,
+                    got_ns: frame.timestamp_ns,
+                });
+            }
+            self.counts.lost += frame.sequence - last - 1;
+            if frame.timestamp_ns - self.last_timestamp_ns > TIME_JUMP_NS {
+                self.counts.time_jumps += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What a stream did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StreamEvent<'a, T> {
+    Frame(&'a T),
+    /// A frame from the service's history, published before this receiver connected.
+    History(&'a T),
+    /// No frame for [`SOURCE_LOST_AFTER`].
+    Lost,
+    /// The publisher's process died (its node was cleaned up).
+    Died,
+    /// Frames arrive again after a loss (or for the first time).
+    Live,
+}
+
+/// Why a stream loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StreamEnd {
+    /// The handler asked to stop.
+    Stopped,
+    /// SIGINT or SIGTERM.
+    Signal,
+}
+
+/// Blocks on `sub`'s listener (WaitSet with a deadline) and calls `on` for every
+/// frame and every change of the source's state, until `on` returns
+/// [`CallbackProgression::Stop`] or the process is asked to terminate.
+pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    sub: &StreamSubscriber<T>,
+    mut on: impl FnMut(StreamEvent<'_, T>) -> CallbackProgression,
+) -> Result<StreamEnd, IpcError> {
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::Wait(format!("{e:?}")))?;
+    let guard = waitset
+        .attach_deadline(&sub.listener, SOURCE_LOST_AFTER)
+        .map_err(|e| IpcError::Wait(format!("{e:?}")))?;
+    let mut live = false;
+    let mut failure = None;
+    let mut stopped = false;
+    let mut drain = |on: &mut dyn FnMut(StreamEvent<'_, T>) -> CallbackProgression,
+                     live: &mut bool,
+                     history: bool|
+     -> bool {
+        loop {
+            match sub.receive() {
+                Ok(Some(v)) => {
+                    if !*live {
+                        *live = true;
+                        if on(StreamEvent::Live) == CallbackProgression::Stop {
+                            return true;
+                        }
+                    }
+                    let event = if history {
+                        StreamEvent::History(&v)
+                    } else {
+                        StreamEvent::Frame(&v)
+                    };
+                    if on(event) == CallbackProgression::Stop {
+                        return true;
+                    }
+                }
+                Ok(None) => return false,
+                Err(e) => {
+                    failure = Some(e);
+                    return true;
+                }
+            }
+        }
+    };
+    // Samples already waiting (history) come first.
+    if drain(&mut on, &mut live, true) {
+        return failure.map_or(Ok(StreamEnd::Stopped), Err);
+    }
+    let result = waitset.wait_and_process(|id| {
+        let mut died = false;
+        if id.has_event_from(&guard) {
+            died = sub.drain_events().publisher_died;
+        } else if id.has_missed_deadline(&guard) {
+            if live {
+                live = false;
+                if on(StreamEvent::Lost) == CallbackProgression::Stop {
+                    stopped = true;
+                    return CallbackProgression::Stop;
+                }
+            }
+            node.try_cleanup_dead_nodes();
+            died = sub.drain_events().publisher_died;
+        }
+        if died {
+            live = false;
+            if on(StreamEvent::Died) == CallbackProgression::Stop {
+                stopped = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        if drain(&mut on, &mut live, false) {
+            stopped = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    match result {
+        _ if stopped => Ok(StreamEnd::Stopped),
+        Ok(_) => Ok(StreamEnd::Signal),
+        Err(e) => Err(IpcError::Wait(format!("{e:?}"))),
+    }
+}

@@ -1,0 +1,243 @@
+//! iceoryx2 plumbing: configuration, service names and quality of service, and the
+//! publisher/subscriber pairs every stage uses (a publish-subscribe service plus an
+//! event service, so receivers block on a WaitSet instead of polling).
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use ergostream_proto::Topic;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// Environment variable overriding the shared-memory name prefix.
+pub const PREFIX_ENV: &str = "ERGOSTREAM_IPC_PREFIX";
+/// Default prefix of every iceoryx2 file and shared-memory segment.
+pub const DEFAULT_PREFIX: &str = "ergostream_";
+/// Event id a publisher's notifier sends after each sample.
+pub const SAMPLE_EVENT: usize = 1;
+/// Event id listeners receive when a notifier's node died.
+pub const DEAD_EVENT: usize = 3;
+
+/// Quality of service for 100 Hz streams with bursty readers: a subscriber may stall
+/// 0.64 s before the oldest frames are overwritten (safe overflow: a slow reader never
+/// blocks the publisher; it sees a sequence gap).
+pub const BUFFER_FRAMES: usize = 64;
+pub const HISTORY_FRAMES: usize = 50;
+pub const MAX_PUBLISHERS: usize = 2;
+pub const MAX_SUBSCRIBERS: usize = 16;
+pub const MAX_NODES: usize = 40;
+
+/// Why iceoryx2 refused.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("iceoryx2 configuration: {0}")]
+    Config(String),
+    #[error("creating the iceoryx2 node: {0}")]
+    Node(String),
+    #[error("service `{service}`: {message}")]
+    Service { service: String, message: String },
+    #[error("service `{service}`: sending: {message}")]
+    Send { service: String, message: String },
+    #[error("service `{service}`: receiving: {message}")]
+    Receive { service: String, message: String },
+    #[error("waiting: {0}")]
+    Wait(String),
+}
+
+/// Where processes meet: the iceoryx2 configuration (its prefix isolates
+/// installations and tests from each other).
+#[derive(Debug, Clone)]
+pub struct IpcSettings {
+    pub config: Config,
+}
+
+impl IpcSettings {
+    /// From an optional iceoryx2 config file and an optional prefix (else
+    /// `$ERGOSTREAM_IPC_PREFIX`, else `ergostream_`).
+    pub fn new(config_file: Option<&std::path::Path>, prefix: Option<&str>) -> Result<Self, IpcError> {
+        let mut config = match config_file {
+            Some(path) => {
+                let p = FilePath::new(path.as_os_str().as_encoded_bytes())
+                    .map_err(|e| IpcError::Config(format!("{}: {e:?}", path.display())))?;
+                Config::from_file(&p).map_err(|e| IpcError::Config(format!("{}: {e:?}", path.display())))?
+            }
+            None => Config::default(),
+        };
+        let env = std::env::var(PREFIX_ENV).ok();
+        let prefix = prefix.map(str::to_string).or(env);
+        if let Some(prefix) = prefix.or_else(|| config_file.is_none().then(|| DEFAULT_PREFIX.to_string())) {
+            config.global.prefix = FileName::new(prefix.as_bytes())
+                .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
+        }
+        Ok(IpcSettings { config })
+    }
+
+    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+        let name = NodeName::new(name).map_err(|e| IpcError::Node(format!("{name}: {e:?}")))?;
+        NodeBuilder::new()
+            .name(&name)
+            .config(&self.config)
+            .create::<ipc::Service>()
+            .map_err(|e| IpcError::Node(format!("{e:?}")))
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| IpcError::Service {
+        service: name.into(),
+        message: format!("{e:?}"),
+    })
+}
+
+fn event_service(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_nodes(MAX_NODES)
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .notifier_dead_event(EventId::new(DEAD_EVENT))
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: name.into(),
+            message: format!("{e:?}"),
+        })
+}
+
+fn pubsub_service<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .history_size(HISTORY_FRAMES)
+        .subscriber_max_buffer_size(BUFFER_FRAMES)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: name.into(),
+            message: format!("{e:?}"),
+        })
+}
+
+/// Publishes one topic of one subject and wakes its listeners.
+pub struct StreamPublisher<T: Debug + ZeroCopySend + Copy + 'static> {
+    service: String,
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
+        let service = topic.service_name(subject);
+        let err = |e: String| IpcError::Service {
+            service: service.clone(),
+            message: e,
+        };
+        let publisher = pubsub_service::<T>(node, &service)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        let notifier = event_service(node, &topic.event_service_name(subject))?
+            .notifier_builder()
+            .default_event_id(EventId::new(SAMPLE_EVENT))
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok(StreamPublisher {
+            service,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Sends a copy of `value`; returns how many subscribers received it.
+    pub fn send(&self, value: &T) -> Result<usize, IpcError> {
+        let sent = self.publisher.send_copy(*value).map_err(|e| IpcError::Send {
+            service: self.service.clone(),
+            message: format!("{e:?}"),
+        })?;
+        self.notifier.notify().map_err(|e| IpcError::Send {
+            service: self.service.clone(),
+            message: format!("{e:?}"),
+        })?;
+        Ok(sent)
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+/// Receives one topic of one subject.
+pub struct StreamSubscriber<T: Debug + ZeroCopySend + Copy + 'static> {
+    pub service: String,
+    pub subscriber: Subscriber<ipc::Service, T, ()>,
+    pub listener: Listener<ipc::Service>,
+}
+
+/// What the listener said besides "new samples".
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Events {
+    pub samples: bool,
+    pub publisher_died: bool,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
+        let service = topic.service_name(subject);
+        let err = |e: String| IpcError::Service {
+            service: service.clone(),
+            message: e,
+        };
+        let subscriber = pubsub_service::<T>(node, &service)?
+            .subscriber_builder()
+            .buffer_size(BUFFER_FRAMES)
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        let listener = event_service(node, &topic.event_service_name(subject))?
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok(StreamSubscriber {
+            service,
+            subscriber,
+            listener,
+        })
+    }
+
+    /// Drains pending events without blocking.
+    pub fn drain_events(&self) -> Events {
+        let mut ev = Events::default();
+        let _ = self.listener.try_wait(|activation| {
+            if activation.id == EventId::new(DEAD_EVENT) {
+                ev.publisher_died = true;
+            } else {
+                ev.samples = true;
+            }
+        });
+        ev
+    }
+
+    /// The next received value, copied out (the sample is released at once).
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(IpcError::Receive {
+                service: self.service.clone(),
+                message: format!("{e:?}"),
+            }),
+        }
+    }
+}
+
+/// How long a 100 Hz stream may be silent before it counts as lost.
+pub const SOURCE_LOST_AFTER: Duration = Duration::from_millis(250);

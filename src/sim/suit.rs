@@ -1,0 +1,240 @@
+//! A 16-sensor STT-IWS suit on the body model: each sensor rides on a segment and
+//! reports what a real IMU would, from the model's exact kinematics, through a seeded
+//! sensor model (mounting misalignment, orientation noise, heading drift, accelerometer
+//! and gyroscope noise and bias, dropouts, timestamp jitter).
+
+use ergostream_proto::{ImuFrame, ImuSample, SensorSite, N_SENSORS};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::dynamics::{Data, STANDARD_GRAVITY};
+use crate::model::Model;
+
+/// Sensor imperfections. All zero: exact values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseConfig {
+    /// Largest mounting misalignment, deg (uniform random axis, fixed per sensor).
+    pub misalignment_deg: f64,
+    /// Orientation noise, deg RMS per axis.
+    pub orientation_noise_deg: f64,
+    /// Largest heading drift rate about world z, deg/min (fixed per sensor).
+    pub heading_drift_deg_per_min: f64,
+    /// m/s^2 RMS per axis, and the largest constant bias.
+    pub acc_noise: f64,
+    pub acc_bias: f64,
+    /// rad/s RMS per axis, and the largest constant bias.
+    pub gyro_noise: f64,
+    pub gyro_bias: f64,
+    /// Probability that one sensor's sample is missing from a frame.
+    pub sample_dropout: f64,
+    /// Probability that a whole frame is lost (a sequence gap).
+    pub frame_dropout: f64,
+    /// Timestamp jitter, ns RMS.
+    pub jitter_ns: f64,
+}
+
+impl NoiseConfig {
+    pub const NONE: NoiseConfig = NoiseConfig {
+        misalignment_deg: 0.0,
+        orientation_noise_deg: 0.0,
+        heading_drift_deg_per_min: 0.0,
+        acc_noise: 0.0,
+        acc_bias: 0.0,
+        gyro_noise: 0.0,
+        gyro_bias: 0.0,
+        sample_dropout: 0.0,
+        frame_dropout: 0.0,
+        jitter_ns: 0.0,
+    };
+
+    /// Figures of a consumer-grade wearable IMU with on-board orientation fusion.
+    pub const TYPICAL: NoiseConfig = NoiseConfig {
+        misalignment_deg: 10.0,
+        orientation_noise_deg: 0.5,
+        heading_drift_deg_per_min: 1.0,
+        acc_noise: 0.05,
+        acc_bias: 0.05,
+        gyro_noise: 0.01,
+        gyro_bias: 0.005,
+        sample_dropout: 0.001,
+        frame_dropout: 0.0005,
+        jitter_ns: 200_000.0,
+    };
+}
+
+/// Where a sensor sits: frame, position in that frame (m).
+fn placement(model: &Model, site: SensorSite) -> (usize, Vector3<f64>) {
+    let com = |name: &str| {
+        model
+            .segments
+            .iter()
+            .find(|s| s.name == name)
+            .map(|s| (s.frame, s.com))
+    };
+    let on = |name: &str, fallback: usize| com(name).unwrap_or((fallback, Vector3::zeros()));
+    match site {
+        SensorSite::RightFoot => on("right_foot", 0),
+        SensorSite::LeftFoot => on("left_foot", 20),
+        SensorSite::RightLowerLeg => on("right_shank", 3),
+        SensorSite::LeftLowerLeg => on("left_shank", 16),
+        SensorSite::RightUpperLeg => on("right_thigh", 6),
+        SensorSite::LeftUpperLeg => on("left_thigh", 13),
+        // Over the sacrum: frame 10's y points backward.
+        SensorSite::Waist => (10, Vector3::new(0.0, 0.10, 0.0)),
+        // Frame 23: x up the trunk, z forward.
+        SensorSite::T3 => (23, Vector3::new(0.38, 0.0, -0.10)),
+        SensorSite::Chest => (23, Vector3::new(0.28, 0.0, 0.11)),
+        SensorSite::RightHand => on("right_hand", 33),
+        SensorSite::LeftHand => on("left_hand", 43),
+        SensorSite::RightLowerArm => on("right_forearm", 30),
+        SensorSite::LeftLowerArm => on("left_forearm", 40),
+        SensorSite::RightUpperArm => on("right_upper_arm", 27),
+        SensorSite::LeftUpperArm => on("left_upper_arm", 37),
+        SensorSite::Head => on("head", 47),
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Mount {
+    frame: usize,
+    position: Vector3<f64>,
+    /// `frame_R_sensor`
+    rotation: Matrix3<f64>,
+    acc_bias: Vector3<f64>,
+    gyro_bias: Vector3<f64>,
+    /// rad/s about world z
+    heading_drift: f64,
+}
+
+/// `world_R_frame0` for a subject facing `heading` (rad, from world x toward world y):
+/// frame 0 (x left, y up, z forward) into the world (z up).
+pub fn world_from_frame0(heading: f64) -> Matrix3<f64> {
+    // Columns: frame-0 x (left) -> world y, y (up) -> world z, z (forward) -> world x.
+    let base = Matrix3::from_columns(&[Vector3::y(), Vector3::z(), Vector3::x()]);
+    *Rotation3::from_axis_angle(&Vector3::z_axis(), heading).matrix() * base
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+fn random_vector(rng: &mut ChaCha8Rng, max: f64) -> Vector3<f64> {
+    Vector3::new(
+        rng.gen_range(-1.0..=1.0),
+        rng.gen_range(-1.0..=1.0),
+        rng.gen_range(-1.0..=1.0),
+    ) * max
+}
+
+/// The suit worn by one subject.
+pub struct Suit {
+    mounts: Vec<Mount>,
+    noise: NoiseConfig,
+    rng: ChaCha8Rng,
+    /// `world_R_frame0`
+    pub world_from_frame0: Matrix3<f64>,
+}
+
+impl Suit {
+    pub fn new(model: &Model, noise: NoiseConfig, seed: u64, heading: f64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mounts = SensorSite::ALL
+            .iter()
+            .map(|&site| {
+                let (frame, position) = placement(model, site);
+                let axis = random_vector(&mut rng, 1.0);
+                let angle = rng.gen_range(0.0..=noise.misalignment_deg.to_radians());
+                let rotation = if axis.norm() > 1e-9 {
+                    *Rotation3::new(axis.normalize() * angle).matrix()
+                } else {
+                    Matrix3::identity()
+                };
+                Mount {
+                    frame,
+                    position,
+                    rotation,
+                    acc_bias: random_vector(&mut rng, noise.acc_bias),
+                    gyro_bias: random_vector(&mut rng, noise.gyro_bias),
+                    heading_drift: rng.gen_range(-1.0..=1.0) * noise.heading_drift_deg_per_min.to_radians()
+                        / 60.0,
+                }
+            })
+            .collect();
+        Suit {
+            mounts,
+            noise,
+            rng,
+            world_from_frame0: world_from_frame0(heading),
+        }
+    }
+
+    /// `frame_R_sensor` of each sensor (the misalignment a calibration must find).
+    pub fn mounting(&self, site: SensorSite) -> (usize, Matrix3<f64>) {
+        let m = &self.mounts[site as usize];
+        (m.frame, m.rotation)
+    }
+
+    /// One frame from the kinematics in `data` (after `rnea` and `forward_kinematics`
+    /// with frame 0 at the world origin of the model). `None`: the frame was lost.
+    pub fn measure(&mut self, data: &Data, sequence: u64, t_ns: u64, subject_id: u32) -> Option<ImuFrame> {
+        let n = self.noise;
+        if n.frame_dropout > 0.0 && self.rng.gen_bool(n.frame_dropout.min(1.0)) {
+            return None;
+        }
+        let t_s = t_ns as f64 * 1e-9;
+        let g_world = Vector3::new(0.0, 0.0, -STANDARD_GRAVITY);
+        let mut frame = ImuFrame {
+            sequence,
+            subject_id,
+            ..Default::default()
+        };
+        let jitter = if n.jitter_ns > 0.0 {
+            gaussian(&mut self.rng) * n.jitter_ns
+        } else {
+            0.0
+        };
+        frame.timestamp_ns = (t_ns as f64 + jitter).max(0.0) as u64;
+        for (i, m) in self.mounts.iter().enumerate() {
+            if n.sample_dropout > 0.0 && self.rng.gen_bool(n.sample_dropout.min(1.0)) {
+                continue;
+            }
+            let pose = &data.world_from_frame[m.frame];
+            let w = data.omega[m.frame];
+            let r = m.position;
+            // a - g at the sensor point, in the segment frame.
+            let specific = data.acc[m.frame] + data.omega_dot[m.frame].cross(&r) + w.cross(&w.cross(&r));
+            let world_r_frame = self.world_from_frame0 * pose.rotation;
+            let drift = Rotation3::from_axis_angle(&Vector3::z_axis(), m.heading_drift * t_s);
+            let mut world_r_sensor = *drift.matrix() * world_r_frame * m.rotation;
+            if n.orientation_noise_deg > 0.0 {
+                let e = Vector3::new(
+                    gaussian(&mut self.rng),
+                    gaussian(&mut self.rng),
+                    gaussian(&mut self.rng),
+                ) * n.orientation_noise_deg.to_radians();
+                world_r_sensor *= *Rotation3::new(e).matrix();
+            }
+            // The suit's own fusion rotates the specific force with its drifting heading.
+            let mut free = drift * (world_r_frame * specific) + g_world + m.acc_bias;
+            let mut gyro = m.rotation.transpose() * w + m.gyro_bias;
+            for k in 0..3 {
+                free[k] += gaussian(&mut self.rng) * n.acc_noise;
+                gyro[k] += gaussian(&mut self.rng) * n.gyro_noise;
+            }
+            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(world_r_sensor));
+            frame.samples[i] = ImuSample {
+                orientation_wxyz: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+                free_acc_world: [free.x as f32, free.y as f32, free.z as f32],
+                gyro_sensor: [gyro.x as f32, gyro.y as f32, gyro.z as f32],
+                status: 0,
+                reserved: 0,
+            };
+            frame.valid_mask |= 1 << i;
+        }
+        const { assert!(N_SENSORS <= 32) };
+        Some(frame)
+    }
+}

@@ -1,0 +1,226 @@
+//! `ergostream subscribe`: print one topic of one subject as it arrives.
+
+use std::io::Write;
+
+use anyhow::{bail, Result};
+use clap::{Args, ValueEnum};
+use ergostream_proto::{ImuFrame, SensorSite, Topic, TruthFrame};
+use iceoryx2::prelude::CallbackProgression;
+
+use crate::cli::IpcArgs;
+use crate::clock::monotonic_ns;
+use crate::ingest::{run_stream, FrameCheck, StreamEnd, StreamEvent};
+use crate::ipc::StreamSubscriber;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Format {
+    Table,
+    Jsonl,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SubscribeArgs {
+    /// imu or truth.
+    pub topic: String,
+    #[arg(long, default_value_t = 1)]
+    pub subject: u32,
+    /// Exit after this many frames.
+    #[arg(long)]
+    pub count: Option<u64>,
+    #[arg(long, value_enum, default_value = "table")]
+    pub format: Format,
+    /// At exit, report one-way latency (publish timestamp to receipt, same host).
+    #[arg(long)]
+    pub latency: bool,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
+}
+
+/// Latencies in ns, kept in a preallocated buffer.
+struct Latencies(Vec<u64>);
+
+impl Latencies {
+    fn report(&mut self) -> String {
+        let v = &mut self.0;
+        if v.is_empty() {
+            return "no frames".into();
+        }
+        v.sort_unstable();
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
+        format!(
+            "one-way latency over {} frames: p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+            v.len(),
+            q(0.5),
+            q(0.99),
+            q(1.0)
+        )
+    }
+}
+
+fn print_imu(out: &mut impl Write, f: &ImuFrame, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => writeln!(out, "{}", serde_json::to_string(f).expect("frames serialize")),
+        Format::Table => {
+            let w = &f.samples[SensorSite::Waist as usize];
+            writeln!(
+                out,
+                "{:>8} {:>14.3} {:>2}/16  waist q ({:+.3} {:+.3} {:+.3} {:+.3})  acc ({:+7.3} {:+7.3} {:+7.3}) m/s^2  gyro ({:+6.3} {:+6.3} {:+6.3}) rad/s",
+                f.sequence,
+                f.timestamp_ns as f64 * 1e-9,
+                f.valid_mask.count_ones(),
+                w.orientation_wxyz[0],
+                w.orientation_wxyz[1],
+                w.orientation_wxyz[2],
+                w.orientation_wxyz[3],
+                w.free_acc_world[0],
+                w.free_acc_world[1],
+                w.free_acc_world[2],
+                w.gyro_sensor[0],
+                w.gyro_sensor[1],
+                w.gyro_sensor[2]
+            )
+        }
+    }
+}
+
+fn print_truth(out: &mut impl Write, f: &TruthFrame, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => writeln!(out, "{}", serde_json::to_string(f).expect("frames serialize")),
+        Format::Table => writeln!(
+            out,
+            "{:>8} {:>14.3}  load {:>5.1} kg  L5/S1 extension {:+8.2}  lateral {:+7.2}  twist {:+7.2} N m",
+            f.sequence,
+            f.timestamp_ns as f64 * 1e-9,
+            f.hand_load_kg,
+            f.named[0],
+            f.named[1],
+            f.named[2]
+        ),
+    }
+}
+
+fn header(topic: Topic, format: Format) {
+    if let Format::Table = format {
+        match topic {
+            Topic::Imu => println!(
+                "{:>8} {:>14} {:>5}  (waist sensor)",
+                "sequence", "time s", "valid"
+            ),
+            Topic::Truth => println!("{:>8} {:>14}", "sequence", "time s"),
+        }
+    }
+}
+
+pub fn run(args: &SubscribeArgs) -> Result<()> {
+    let Some(topic) = Topic::parse(&args.topic) else {
+        bail!("unknown topic `{}` (known: imu, truth)", args.topic);
+    };
+    let settings = args.ipc.settings()?;
+    let node = settings.node(&format!("ergostream-subscribe-{}", std::process::id()))?;
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut received: u64 = 0;
+    let mut rejected: u64 = 0;
+    let mut latencies = Latencies(Vec::with_capacity(if args.latency { 1 << 20 } else { 0 }));
+    let mut check = FrameCheck::default();
+    let mut write_error = None;
+    let count = args.count.unwrap_or(u64::MAX);
+    let subject = args.subject;
+    header(topic, args.format);
+    let status = |what: &str| eprintln!("subject {subject}: {} {what}", args.topic);
+    macro_rules! handle {
+        ($event:expr, $print:expr, $stamp:expr, $validate:expr) => {{
+            let event = $event;
+            match event {
+                StreamEvent::Live => status("source live"),
+                StreamEvent::Lost => {
+                    status("source lost (no frame for 250 ms)");
+                    let _ = out.flush();
+                }
+                StreamEvent::Died => {
+                    status("source died (publisher process gone)");
+                    check.source_reset();
+                }
+                StreamEvent::Frame(f) | StreamEvent::History(f) => {
+                    let now = monotonic_ns();
+                    let fresh = matches!(event, StreamEvent::Frame(_));
+                    if let Err(reason) = $validate(f) {
+                        rejected += 1;
+                        // The first few, then one in a hundred: a broken source must not
+                        // flood the terminal.
+                        if rejected <= 5 || rejected.is_multiple_of(100) {
+                            eprintln!(
+                                "subject {subject}: frame {} rejected ({rejected} so far): {reason}",
+                                f.sequence
+                            );
+                        }
+                        return CallbackProgression::Continue;
+                    }
+                    if fresh && args.latency && latencies.0.len() < latencies.0.capacity() {
+                        latencies.0.push(now.saturating_sub($stamp(f)));
+                    }
+                    if let Err(e) = $print(&mut out, f, args.format) {
+                        write_error = Some(e);
+                        return CallbackProgression::Stop;
+                    }
+                    received += 1;
+                    if received >= count {
+                        return CallbackProgression::Stop;
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        }};
+    }
+    let end = match topic {
+        Topic::Imu => {
+            let sub = StreamSubscriber::<ImuFrame>::new(&node, topic, subject)?;
+            run_stream(&node, &sub, |ev| {
+                handle!(ev, print_imu, |f: &ImuFrame| f.timestamp_ns, |f: &ImuFrame| {
+                    if f.sequence == 0 {
+                        check.source_reset();
+                    }
+                    check.check(f)
+                })
+            })?
+        }
+        Topic::Truth => {
+            let sub = StreamSubscriber::<TruthFrame>::new(&node, topic, subject)?;
+            run_stream(&node, &sub, |ev| {
+                handle!(
+                    ev,
+                    print_truth,
+                    |f: &TruthFrame| f.timestamp_ns,
+                    |_f: &TruthFrame| Ok::<(), String>(())
+                )
+            })?
+        }
+    };
+    out.flush()?;
+    if let Some(e) = write_error {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            return Err(e.into());
+        }
+    }
+    let c = check.counts;
+    eprintln!(
+        "{received} frames received{}{}",
+        if matches!(topic, Topic::Imu) {
+            format!(
+                " ({} accepted, {} rejected, {} lost in gaps, {} missing samples, {} restarts)",
+                c.accepted, c.rejected, c.lost, c.missing_samples, c.restarts
+            )
+        } else {
+            String::new()
+        },
+        if end == StreamEnd::Signal {
+            "; stopped by signal"
+        } else {
+            ""
+        }
+    );
+    if args.latency {
+        eprintln!("{}", latencies.report());
+    }
+    Ok(())
+}

@@ -1,0 +1,305 @@
+//! Multi-process streaming: `simulate` and `subscribe` (and a Python client) as
+//! separate processes over iceoryx2, each test with its own prefix.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use ergostream::simulate::{Session, SimulateArgs};
+use ergostream_proto::ImuFrame;
+
+/// A child process that is killed and reaped when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A unique iceoryx2 prefix; its files are removed when dropped.
+struct Prefix(String);
+
+impl Prefix {
+    fn new(test: &str) -> Self {
+        Prefix(format!("es{}_{test}_", std::process::id()))
+    }
+    /// Shared-memory segments of this prefix other than iceoryx2's per-prefix
+    /// management segment (which outlives its processes by design).
+    fn leftovers(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.0) && !n.ends_with("global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Prefix {
+    fn drop(&mut self) {
+        for dir in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+            if let Ok(entries) = std::fs::read_dir(dir) {
+                for e in entries.flatten() {
+                    if e.file_name().to_string_lossy().starts_with(&self.0) {
+                        let p = e.path();
+                        let _ = std::fs::remove_dir_all(&p).or_else(|_| std::fs::remove_file(&p));
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn ergostream(prefix: &Prefix, args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ergostream"));
+    c.args(args).env("ERGOSTREAM_IPC_PREFIX", &prefix.0);
+    c
+}
+
+/// Collects a child's output lines in the background.
+fn collect(stream: impl std::io::Read + Send + 'static) -> Arc<Mutex<Vec<String>>> {
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
+            sink.lock().unwrap().push(line);
+        }
+    });
+    lines
+}
+
+fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn wait_exit(child: &mut Proc, timeout: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.0.try_wait().unwrap() {
+            return status;
+        }
+        assert!(start.elapsed() < timeout, "process did not exit in {timeout:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[derive(Parser)]
+struct Wrap {
+    #[command(flatten)]
+    args: SimulateArgs,
+}
+
+#[test]
+fn every_frame_arrives_in_order_with_the_simulated_content() {
+    let prefix = Prefix::new("order");
+    let sim_args = [
+        "--first-subject",
+        "3",
+        "--count",
+        "300",
+        "--speed",
+        "3",
+        "--noise",
+        "none",
+        "--seed",
+        "5",
+    ];
+    let mut sub = Proc(
+        ergostream(
+            &prefix,
+            &[
+                "subscribe",
+                "imu",
+                "--subject",
+                "3",
+                "--count",
+                "300",
+                "--format",
+                "jsonl",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let out = collect(sub.0.stdout.take().unwrap());
+    let err = collect(sub.0.stderr.take().unwrap());
+    std::thread::sleep(Duration::from_millis(300));
+    let mut sim = Proc(
+        ergostream(&prefix, &[&["simulate"][..], &sim_args].concat())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    assert!(
+        wait_exit(&mut sub, Duration::from_secs(10)).success(),
+        "{:?}",
+        err.lock().unwrap()
+    );
+    std::thread::sleep(Duration::from_millis(100));
+    let lines = out.lock().unwrap().clone();
+    let frames: Vec<ImuFrame> = lines.iter().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(frames.len(), 300);
+    let mut session = Session::new(&Wrap::parse_from([&["simulate"][..], &sim_args].concat()).args).unwrap();
+    for (k, f) in frames.iter().enumerate() {
+        assert_eq!(f.sequence, k as u64, "frames in order, none missing");
+        assert_eq!(f.subject_id, 3);
+        let (expected, _) = session.step(0, k as u64, f.timestamp_ns).unwrap();
+        let expected = expected.expect("no frame dropout without noise");
+        assert_eq!(f, &expected, "frame {k} carries the simulated content");
+    }
+    let stderr = err.lock().unwrap().join("\n");
+    assert!(stderr.contains("300 accepted, 0 rejected, 0 lost"), "{stderr}");
+}
+
+#[test]
+fn a_killed_simulator_is_reported_lost_and_a_new_one_is_picked_up() {
+    let prefix = Prefix::new("kill");
+    let mut sub = Proc(
+        ergostream(&prefix, &["subscribe", "imu", "--format", "jsonl"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let out = collect(sub.0.stdout.take().unwrap());
+    let err = collect(sub.0.stderr.take().unwrap());
+    std::thread::sleep(Duration::from_millis(300));
+    let mut first = Proc(
+        ergostream(&prefix, &["simulate", "--speed", "2"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    wait_for("frames from the first simulator", Duration::from_secs(10), || {
+        out.lock().unwrap().len() >= 50
+    });
+    first.0.kill().unwrap(); // SIGKILL: no chance to clean up
+    first.0.wait().unwrap();
+    let has = |needle: &str| err.lock().unwrap().iter().any(|l| l.contains(needle));
+    wait_for("the loss report", Duration::from_secs(5), || has("source lost"));
+    wait_for("the dead-publisher report", Duration::from_secs(5), || {
+        has("source died")
+    });
+    let before = out.lock().unwrap().len();
+
+    let mut second = Proc(
+        ergostream(&prefix, &["simulate", "--count", "100", "--speed", "4"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let second_err = collect(second.0.stderr.take().unwrap());
+    assert!(
+        wait_exit(&mut second, Duration::from_secs(20)).success(),
+        "{:?}",
+        second_err.lock().unwrap()
+    );
+    wait_for("frames from the second simulator", Duration::from_secs(5), || {
+        out.lock().unwrap().len() >= before + 100
+    });
+    let lives = err
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|l| l.contains("source live"))
+        .count();
+    assert_eq!(lives, 2, "{:?}", err.lock().unwrap());
+    let lines = out.lock().unwrap().clone();
+    let resumed: Vec<u64> = lines[before..]
+        .iter()
+        .map(|l| serde_json::from_str::<ImuFrame>(l).unwrap().sequence)
+        .collect();
+    assert_eq!(
+        resumed,
+        (0..100).collect::<Vec<u64>>(),
+        "the new stream from its start, in order"
+    );
+
+    // SIGINT: a clean exit with a summary.
+    unsafe { libc::kill(sub.0.id() as i32, libc::SIGINT) };
+    assert!(wait_exit(&mut sub, Duration::from_secs(5)).success());
+    std::thread::sleep(Duration::from_millis(100));
+    let stderr = err.lock().unwrap().join("\n");
+    assert!(
+        stderr.contains("stopped by signal") && stderr.contains("1 restarts"),
+        "{stderr}"
+    );
+    assert!(
+        prefix.leftovers().is_empty(),
+        "stale shared memory: {:?}",
+        prefix.leftovers()
+    );
+}
+
+#[test]
+fn a_python_client_receives_the_same_frames() {
+    let prefix = Prefix::new("py");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/subscribe_imu.py");
+    let mut py = Proc(
+        Command::new("python3")
+            .arg(&script)
+            .args(["--count", "50", "--prefix", &prefix.0])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python3 (pip install -r tests/requirements.txt)"),
+    );
+    let py_out = collect(py.0.stdout.take().unwrap());
+    let py_err = collect(py.0.stderr.take().unwrap());
+    let mut sub = Proc(
+        ergostream(
+            &prefix,
+            &["subscribe", "imu", "--count", "50", "--format", "jsonl"],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap(),
+    );
+    let rust_out = collect(sub.0.stdout.take().unwrap());
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut sim = Proc(
+        ergostream(&prefix, &["simulate", "--count", "60", "--speed", "2"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    assert!(wait_exit(&mut sim, Duration::from_secs(20)).success());
+    assert!(
+        wait_exit(&mut py, Duration::from_secs(10)).success(),
+        "{:?}",
+        py_err.lock().unwrap()
+    );
+    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+    std::thread::sleep(Duration::from_millis(100));
+    let rust: Vec<ImuFrame> = rust_out
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let py_lines = py_out.lock().unwrap().clone();
+    assert_eq!(py_lines.len(), 50, "{:?}", py_err.lock().unwrap());
+    for (line, f) in py_lines.iter().zip(&rust) {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(fields[0].parse::<u64>().unwrap(), f.sequence);
+        assert_eq!(fields[1].parse::<u64>().unwrap(), f.timestamp_ns);
+        let q = f.samples[ergostream_proto::SensorSite::Waist as usize].orientation_wxyz;
+        for k in 0..4 {
+            assert!((fields[3 + k].parse::<f32>().unwrap() - q[k]).abs() < 1e-6);
+        }
+    }
+}
