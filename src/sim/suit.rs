@@ -177,6 +177,15 @@ impl Suit {
         (m.frame, m.rotation)
     }
 
+    /// World positions of the sensors (model world rotated into the suit's world), m,
+    /// after `forward_kinematics`.
+    pub fn sensor_positions_world(&self, data: &Data) -> Vec<Vector3<f64>> {
+        self.mounts
+            .iter()
+            .map(|m| self.world_from_frame0 * data.world_from_frame[m.frame].transform_point(&m.position))
+            .collect()
+    }
+
     /// One frame from the kinematics in `data` (after `rnea` and `forward_kinematics`
     /// with frame 0 at the world origin of the model). `None`: the frame was lost.
     pub fn measure(&mut self, data: &Data, sequence: u64, t_ns: u64, subject_id: u32) -> Option<ImuFrame> {

@@ -1,0 +1,145 @@
+//! The simulated suit against the body's kinematics by finite differences: free
+//! acceleration is the second derivative of each sensor's position, the gyro reading
+//! follows from the change of its orientation.
+
+use ergostream::dynamics::{forward_kinematics, rnea, Data, Pose, State};
+use ergostream::model::Model;
+use ergostream::sim::suit::{NoiseConfig, Suit};
+use ergostream::sim::tasks;
+use ergostream_proto::{ImuFrame, N_SENSORS};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+
+fn frame_at(model: &Model, suit: &mut Suit, movement: &ergostream::sim::Movement, t: f64) -> ImuFrame {
+    let mut state = State::new(model);
+    let mut data = Data::new(model);
+    movement.sample(model, t, &mut state);
+    rnea(model, &mut data, &state).unwrap();
+    forward_kinematics(model, &mut data, &state.q, &Pose::identity());
+    suit.measure(&data, 0, (t * 1e9) as u64, 1).unwrap()
+}
+
+fn rotation(s: &ergostream_proto::ImuSample) -> Matrix3<f64> {
+    let [w, x, y, z] = s.orientation_wxyz.map(f64::from);
+    *UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+        .to_rotation_matrix()
+        .matrix()
+}
+
+#[test]
+fn exact_suit_matches_finite_differences_of_the_motion() {
+    let model = Model::preset("paper").unwrap();
+    let movement = tasks::movement("random", 9, 0.0).unwrap();
+    let mut suit = Suit::new(
+        &model,
+        NoiseConfig {
+            misalignment_deg: 15.0,
+            ..NoiseConfig::NONE
+        },
+        4,
+        0.7,
+    );
+    let h = 1e-3;
+    let mut positions = |t: f64| -> Vec<Vector3<f64>> {
+        // Sensor positions in the world: integrate nothing, read them off FK.
+        let mut state = State::new(&model);
+        let mut data = Data::new(&model);
+        movement.sample(&model, t, &mut state);
+        forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
+        suit.sensor_positions_world(&data)
+    };
+    let mut worst_acc: f64 = 0.0;
+    let mut worst_gyro: f64 = 0.0;
+    for step in 1..40 {
+        let t = 0.31 * step as f64;
+        let (pm, p0, pp) = (positions(t - h), positions(t), positions(t + h));
+        let mut suit2 = Suit::new(
+            &model,
+            NoiseConfig {
+                misalignment_deg: 15.0,
+                ..NoiseConfig::NONE
+            },
+            4,
+            0.7,
+        );
+        let (fm, f0, fp) = (
+            frame_at(&model, &mut suit2, &movement, t - h),
+            frame_at(&model, &mut suit2, &movement, t),
+            frame_at(&model, &mut suit2, &movement, t + h),
+        );
+        assert_eq!(f0.valid_mask, 0xffff);
+        for i in 0..N_SENSORS {
+            let acc_fd = (pp[i] - 2.0 * p0[i] + pm[i]) / (h * h);
+            let acc = Vector3::from(f0.samples[i].free_acc_world.map(f64::from));
+            worst_acc = worst_acc.max((acc - acc_fd).norm());
+            let (rm, r0, rp) = (
+                rotation(&fm.samples[i]),
+                rotation(&f0.samples[i]),
+                rotation(&fp.samples[i]),
+            );
+            // Body rate: R^T dR/dt is [w]x in sensor coordinates.
+            let skew = r0.transpose() * (rp - rm) / (2.0 * h);
+            let w_fd = Vector3::new(
+                skew[(2, 1)] - skew[(1, 2)],
+                skew[(0, 2)] - skew[(2, 0)],
+                skew[(1, 0)] - skew[(0, 1)],
+            ) * 0.5;
+            let gyro = Vector3::from(f0.samples[i].gyro_sensor.map(f64::from));
+            worst_gyro = worst_gyro.max((gyro - w_fd).norm());
+        }
+    }
+    println!("worst |free acc - d2p/dt2| {worst_acc:.2e} m/s^2, |gyro - fd| {worst_gyro:.2e} rad/s");
+    // f32 payloads and O(h^2) differences bound the agreement.
+    assert!(worst_acc < 1e-4, "{worst_acc}");
+    assert!(worst_gyro < 5e-4, "{worst_gyro}");
+}
+
+#[test]
+fn standing_still_reads_no_free_acceleration_and_no_rotation() {
+    let model = Model::preset("paper").unwrap();
+    let movement = tasks::movement("stand", 0, 0.0).unwrap();
+    let mut suit = Suit::new(&model, NoiseConfig::NONE, 1, 0.0);
+    let f = frame_at(&model, &mut suit, &movement, 1.0);
+    for s in &f.samples {
+        for v in s.free_acc_world.iter().chain(&s.gyro_sensor) {
+            assert!(v.abs() < 1e-5, "{s:?}");
+        }
+    }
+    // Facing world +x: the head sensor's (frame 47) x axis, up the neck, is world z.
+    let r = rotation(&f.samples[ergostream_proto::SensorSite::Head as usize]);
+    assert!((r.column(0) - Vector3::z()).norm() < 1e-6);
+}
+
+#[test]
+fn noise_is_seeded_and_bounded() {
+    let model = Model::preset("paper").unwrap();
+    let movement = tasks::movement("stand", 0, 0.0).unwrap();
+    let run = |seed| {
+        let mut suit = Suit::new(&model, NoiseConfig::TYPICAL, seed, 0.0);
+        (0..200)
+            .filter_map(|k| {
+                let mut state = State::new(&model);
+                let mut data = Data::new(&model);
+                movement.sample(&model, k as f64 * 0.01, &mut state);
+                rnea(&model, &mut data, &state).unwrap();
+                forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
+                suit.measure(&data, k, k * 10_000_000, 1)
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b, c) = (run(3), run(3), run(4));
+    assert_eq!(a, b, "same seed, same frames");
+    assert_ne!(a, c);
+    let mut sum = 0.0;
+    let mut n = 0.0;
+    for f in &a {
+        for s in &f.samples {
+            for v in &s.free_acc_world {
+                sum += f64::from(*v) * f64::from(*v);
+                n += 1.0;
+            }
+        }
+    }
+    let rms = (sum / n).sqrt();
+    // 0.05 m/s^2 noise plus up to 0.05 m/s^2 bias per axis.
+    assert!(rms > 0.03 && rms < 0.1, "free acceleration RMS {rms}");
+}
