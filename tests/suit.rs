@@ -29,7 +29,7 @@ fn rotation(s: &ergostream_proto::ImuSample) -> Matrix3<f64> {
 fn exact_suit_matches_finite_differences_of_the_motion() {
     let model = Model::preset("paper").unwrap();
     let movement = tasks::movement("random", 9, 0.0).unwrap();
-    let mut suit = Suit::new(
+    let suit = Suit::new(
         &model,
         NoiseConfig {
             misalignment_deg: 15.0,
@@ -39,7 +39,7 @@ fn exact_suit_matches_finite_differences_of_the_motion() {
         0.7,
     );
     let h = 1e-3;
-    let mut positions = |t: f64| -> Vec<Vector3<f64>> {
+    let positions = |t: f64| -> Vec<Vector3<f64>> {
         // Sensor positions in the world: integrate nothing, read them off FK.
         let mut state = State::new(&model);
         let mut data = Data::new(&model);
