@@ -175,6 +175,7 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
     let end = match topic {
         Topic::Imu => {
             let sub = StreamSubscriber::<ImuFrame>::new(&node, topic, subject)?;
+            status("subscribed, waiting for frames");
             run_stream(&node, &sub, |ev| {
                 handle!(ev, print_imu, |f: &ImuFrame| f.timestamp_ns, |f: &ImuFrame| {
                     if f.sequence == 0 {
@@ -186,6 +187,7 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
         }
         Topic::Truth => {
             let sub = StreamSubscriber::<TruthFrame>::new(&node, topic, subject)?;
+            status("subscribed, waiting for frames");
             run_stream(&node, &sub, |ev| {
                 handle!(
                     ev,

@@ -82,6 +82,14 @@ fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
     }
 }
 
+fn subscribed(lines: &Arc<Mutex<Vec<String>>>) -> bool {
+    lines
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|l| l.contains("subscribed, waiting for frames"))
+}
+
 fn wait_exit(child: &mut Proc, timeout: Duration) -> std::process::ExitStatus {
     let start = Instant::now();
     loop {
@@ -135,7 +143,7 @@ fn every_frame_arrives_in_order_with_the_simulated_content() {
     );
     let out = collect(sub.0.stdout.take().unwrap());
     let err = collect(sub.0.stderr.take().unwrap());
-    std::thread::sleep(Duration::from_millis(300));
+    wait_for("the subscriber", Duration::from_secs(20), || subscribed(&err));
     let mut sim = Proc(
         ergostream(&prefix, &[&["simulate"][..], &sim_args].concat())
             .stderr(Stdio::null())
@@ -176,7 +184,7 @@ fn a_killed_simulator_is_reported_lost_and_a_new_one_is_picked_up() {
     );
     let out = collect(sub.0.stdout.take().unwrap());
     let err = collect(sub.0.stderr.take().unwrap());
-    std::thread::sleep(Duration::from_millis(300));
+    wait_for("the subscriber", Duration::from_secs(20), || subscribed(&err));
     let mut first = Proc(
         ergostream(&prefix, &["simulate", "--speed", "2"])
             .stderr(Stdio::null())
@@ -265,12 +273,15 @@ fn a_python_client_receives_the_same_frames() {
             &["subscribe", "imu", "--count", "50", "--format", "jsonl"],
         )
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap(),
     );
     let rust_out = collect(sub.0.stdout.take().unwrap());
-    std::thread::sleep(Duration::from_millis(1500));
+    let rust_err = collect(sub.0.stderr.take().unwrap());
+    wait_for("both subscribers", Duration::from_secs(20), || {
+        subscribed(&py_err) && subscribed(&rust_err)
+    });
     let mut sim = Proc(
         ergostream(&prefix, &["simulate", "--count", "60", "--speed", "2"])
             .stderr(Stdio::null())

@@ -69,6 +69,7 @@ def main() -> int:
         .open_or_create()
     )
     subscriber = service.subscriber_builder().create()
+    print(f"subject {args.subject}: subscribed, waiting for frames", file=sys.stderr, flush=True)
     seen = 0
     try:
         while args.count == 0 or seen < args.count:
