@@ -13,6 +13,7 @@ pub mod dynamics;
 pub mod ingest;
 pub mod ipc;
 pub mod model;
+pub mod pipeline;
 pub mod sim;
 pub mod simulate;
 pub mod subscribe;

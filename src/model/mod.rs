@@ -8,6 +8,7 @@
 mod expr;
 pub mod file;
 pub mod inertia;
+pub mod sensors;
 pub mod subject;
 pub mod urdf;
 

@@ -9,6 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::dynamics::{Data, STANDARD_GRAVITY};
+use crate::model::sensors::sensor_placement;
 use crate::model::Model;
 
 /// Sensor imperfections. All zero: exact values.
@@ -63,38 +64,6 @@ impl NoiseConfig {
     };
 }
 
-/// Where a sensor sits: frame, position in that frame (m).
-fn placement(model: &Model, site: SensorSite) -> (usize, Vector3<f64>) {
-    let com = |name: &str| {
-        model
-            .segments
-            .iter()
-            .find(|s| s.name == name)
-            .map(|s| (s.frame, s.com))
-    };
-    let on = |name: &str, fallback: usize| com(name).unwrap_or((fallback, Vector3::zeros()));
-    match site {
-        SensorSite::RightFoot => on("right_foot", 0),
-        SensorSite::LeftFoot => on("left_foot", 20),
-        SensorSite::RightLowerLeg => on("right_shank", 3),
-        SensorSite::LeftLowerLeg => on("left_shank", 16),
-        SensorSite::RightUpperLeg => on("right_thigh", 6),
-        SensorSite::LeftUpperLeg => on("left_thigh", 13),
-        // Over the sacrum: frame 10's y points backward.
-        SensorSite::Waist => (10, Vector3::new(0.0, 0.10, 0.0)),
-        // Frame 23: x up the trunk, z forward.
-        SensorSite::T3 => (23, Vector3::new(0.38, 0.0, -0.10)),
-        SensorSite::Chest => (23, Vector3::new(0.28, 0.0, 0.11)),
-        SensorSite::RightHand => on("right_hand", 33),
-        SensorSite::LeftHand => on("left_hand", 43),
-        SensorSite::RightLowerArm => on("right_forearm", 30),
-        SensorSite::LeftLowerArm => on("left_forearm", 40),
-        SensorSite::RightUpperArm => on("right_upper_arm", 27),
-        SensorSite::LeftUpperArm => on("left_upper_arm", 37),
-        SensorSite::Head => on("head", 47),
-    }
-}
-
 #[derive(Debug, Clone)]
 struct Mount {
     frame: usize,
@@ -144,7 +113,7 @@ impl Suit {
         let mounts = SensorSite::ALL
             .iter()
             .map(|&site| {
-                let (frame, position) = placement(model, site);
+                let (frame, position) = sensor_placement(model, site);
                 let axis = random_vector(&mut rng, 1.0);
                 let angle = rng.gen_range(0.0..=noise.misalignment_deg.to_radians());
                 let rotation = if axis.norm() > 1e-9 {
