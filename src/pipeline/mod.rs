@@ -3,3 +3,4 @@
 //! compression → threshold monitor.
 
 pub mod angles;
+pub mod filter;

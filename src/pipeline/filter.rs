@@ -1,0 +1,280 @@
+//! Causal smoothing and differentiation of sampled channels (joint angles, joint
+//! rates, base accelerations), each with a known algorithmic delay.
+//!
+//! - [`FilterKind::Butterworth`]: the paper's low-pass (6th order, 2.5 Hz), designed
+//!   as scipy's `butter(..., output="sos")` does (bilinear transform with pre-warping,
+//!   conjugate pole pairs ordered away from the unit circle last, the gain in the first
+//!   section), run in transposed direct form II. Derivatives are central differences
+//!   of its output, one sample late so value, rate and acceleration refer to the same
+//!   instant. Delay: the filter's group delay at 0 Hz plus that sample.
+//! - [`FilterKind::SavitzkyGolay`]: a quadratic least-squares fit over the last
+//!   `2 L + 1` samples, evaluated at the window's centre. Linear phase: the delay is
+//!   exactly `L` samples at every frequency.
+
+use nalgebra::{Complex, DMatrix};
+
+/// Which filter, with its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FilterKind {
+    /// Low-pass Butterworth of even `order` at `cutoff_hz`.
+    Butterworth { order: usize, cutoff_hz: f64 },
+    /// Quadratic Savitzky–Golay fit over `2 half_window + 1` samples.
+    SavitzkyGolay { half_window: usize },
+}
+
+/// Why a filter cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    #[error("Butterworth order {0}: must be even and between 2 and 12")]
+    Order(usize),
+    #[error("cut-off {cutoff_hz} Hz: must lie between 0 and the Nyquist frequency {nyquist_hz} Hz")]
+    Cutoff { cutoff_hz: f64, nyquist_hz: f64 },
+    #[error("Savitzky–Golay half window {0}: must be between 1 and 50")]
+    Window(usize),
+    #[error("sample rate {0} Hz: must be positive")]
+    Rate(f64),
+}
+
+/// One second-order section `(b0, b1, b2, a1, a2)` with `a0 = 1`.
+pub type Section = [f64; 5];
+
+/// Second-order sections of a digital low-pass Butterworth filter of even `order`,
+/// cut-off `cutoff_hz`, sampled at `rate_hz`.
+pub fn butterworth_sos(order: usize, cutoff_hz: f64, rate_hz: f64) -> Result<Vec<Section>, FilterError> {
+    if !(rate_hz > 0.0) {
+        return Err(FilterError::Rate(rate_hz));
+    }
+    if order < 2 || order > 12 || order % 2 != 0 {
+        return Err(FilterError::Order(order));
+    }
+    let nyquist_hz = rate_hz / 2.0;
+    if !(cutoff_hz > 0.0 && cutoff_hz < nyquist_hz) {
+        return Err(FilterError::Cutoff {
+            cutoff_hz,
+            nyquist_hz,
+        });
+    }
+    let n = order as f64;
+    // Pre-warped analog cut-off for the bilinear transform s = 2 fs (z - 1) / (z + 1),
+    // with fs = 2 (frequencies normalised to Nyquist, as scipy does).
+    let fs2 = 4.0;
+    let warped = fs2 * (std::f64::consts::FRAC_PI_2 * cutoff_hz / nyquist_hz).tan();
+    // Upper-half-plane analog poles, then their digital images.
+    let mut poles: Vec<Complex<f64>> = (1..=order / 2)
+        .map(|k| {
+            let angle = std::f64::consts::PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n);
+            let p = Complex::new(angle.cos(), angle.sin()) * warped;
+            (Complex::new(fs2, 0.0) + p) / (Complex::new(fs2, 0.0) - p)
+        })
+        .collect();
+    // Gain: warped^n / prod(fs2 - p) over all n analog poles (conjugates included).
+    let mut denom = Complex::new(1.0, 0.0);
+    for k in 1..=order {
+        let angle = std::f64::consts::PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n);
+        denom *= Complex::new(fs2, 0.0) - Complex::new(angle.cos(), angle.sin()) * warped;
+    }
+    let gain = warped.powi(order as i32) / denom.re;
+    // Farthest from the unit circle first.
+    poles.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
+    Ok(poles
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let g = if i == 0 { gain } else { 1.0 };
+            [g, 2.0 * g, g, -2.0 * p.re, p.norm_sqr()]
+        })
+        .collect())
+}
+
+/// Group delay at 0 Hz of a cascade of sections, samples.
+pub fn dc_group_delay(sections: &[Section]) -> f64 {
+    sections
+        .iter()
+        .map(|&[b0, b1, b2, a1, a2]| (b1 + 2.0 * b2) / (b0 + b1 + b2) - (a1 + 2.0 * a2) / (1.0 + a1 + a2))
+        .sum()
+}
+
+/// Gain at 0 Hz of a cascade of sections.
+fn dc_gain(sections: &[Section]) -> f64 {
+    sections
+        .iter()
+        .map(|&[b0, b1, b2, a1, a2]| (b0 + b1 + b2) / (1.0 + a1 + a2))
+        .product()
+}
+
+/// Savitzky–Golay weights for value, first and second derivative (per sample, per
+/// sample^2) at the centre of a `2 half_window + 1` window, quadratic fit; oldest
+/// sample first.
+pub fn savitzky_golay_weights(half_window: usize) -> [Vec<f64>; 3] {
+    let n = 2 * half_window + 1;
+    let v = DMatrix::from_fn(n, 3, |r, c| (r as f64 - half_window as f64).powi(c as i32));
+    let vt = v.transpose();
+    let pinv = (&vt * &v)
+        .try_inverse()
+        .expect("Vandermonde normal matrix is invertible")
+        * vt;
+    [
+        pinv.row(0).iter().copied().collect(),
+        pinv.row(1).iter().copied().collect(),
+        pinv.row(2).iter().map(|w| 2.0 * w).collect(),
+    ]
+}
+
+#[derive(Debug, Clone)]
+enum Core {
+    Butterworth {
+        sections: Vec<Section>,
+        /// Two states per section per channel.
+        state: Vec<[f64; 2]>,
+        /// Last three outputs per channel, newest last.
+        history: Vec<[f64; 3]>,
+    },
+    SavitzkyGolay {
+        weights: [Vec<f64>; 3],
+        /// `window` samples per channel, a ring starting at `head`.
+        ring: Vec<f64>,
+        head: usize,
+    },
+}
+
+/// A filter over `channels` parallel signals sampled at a fixed rate; state allocated
+/// once, nothing allocated per sample.
+#[derive(Debug, Clone)]
+pub struct ChannelFilter {
+    pub kind: FilterKind,
+    channels: usize,
+    period_s: f64,
+    core: Core,
+    primed: bool,
+}
+
+impl ChannelFilter {
+    pub fn new(kind: FilterKind, channels: usize, rate_hz: f64) -> Result<Self, FilterError> {
+        if !(rate_hz > 0.0) {
+            return Err(FilterError::Rate(rate_hz));
+        }
+        let core = match kind {
+            FilterKind::Butterworth { order, cutoff_hz } => {
+                let sections = butterworth_sos(order, cutoff_hz, rate_hz)?;
+                let state = vec![[0.0; 2]; sections.len() * channels];
+                Core::Butterworth {
+                    sections,
+                    state,
+                    history: vec![[0.0; 3]; channels],
+                }
+            }
+            FilterKind::SavitzkyGolay { half_window } => {
+                if half_window == 0 || half_window > 50 {
+                    return Err(FilterError::Window(half_window));
+                }
+                let weights = savitzky_golay_weights(half_window);
+                Core::SavitzkyGolay {
+                    ring: vec![0.0; weights[0].len() * channels],
+                    weights,
+                    head: 0,
+                }
+            }
+        };
+        Ok(ChannelFilter {
+            kind,
+            channels,
+            period_s: 1.0 / rate_hz,
+            core,
+            primed: false,
+        })
+    }
+
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// How long after an input sample its filtered value comes out, s (for
+    /// Butterworth: at 0 Hz; higher frequencies are delayed differently).
+    pub fn delay_s(&self) -> f64 {
+        self.delay_samples() * self.period_s
+    }
+
+    /// [`Self::delay_s`] in samples.
+    pub fn delay_samples(&self) -> f64 {
+        match &self.core {
+            Core::Butterworth { sections, .. } => dc_group_delay(sections) + 1.0,
+            Core::SavitzkyGolay { weights, .. } => ((weights[0].len() - 1) / 2) as f64,
+        }
+    }
+
+    /// Forgets the past; the next sample primes the filter as if it had been constant.
+    pub fn reset(&mut self) {
+        self.primed = false;
+    }
+
+    /// Takes one sample per channel; writes the filtered value and its first and second
+    /// time derivatives (unit/s, unit/s^2), all for the instant [`Self::delay_s`] ago.
+    pub fn push(&mut self, x: &[f64], value: &mut [f64], rate: &mut [f64], acc: &mut [f64]) {
+        debug_assert_eq!(x.len(), self.channels);
+        let dt = self.period_s;
+        let prime = !self.primed;
+        self.primed = true;
+        match &mut self.core {
+            Core::Butterworth {
+                sections,
+                state,
+                history,
+            } => {
+                let ns = sections.len();
+                for c in 0..self.channels {
+                    let st = &mut state[c * ns..(c + 1) * ns];
+                    if prime {
+                        prime_sections(sections, st, x[c]);
+                        history[c] = [x[c] * dc_gain(sections); 3];
+                    }
+                    let mut u = x[c];
+                    for (s, z) in sections.iter().zip(st.iter_mut()) {
+                        let [b0, b1, b2, a1, a2] = *s;
+                        let y = b0 * u + z[0];
+                        z[0] = b1 * u - a1 * y + z[1];
+                        z[1] = b2 * u - a2 * y;
+                        u = y;
+                    }
+                    let h = &mut history[c];
+                    *h = [h[1], h[2], u];
+                    value[c] = h[1];
+                    rate[c] = (h[2] - h[0]) / (2.0 * dt);
+                    acc[c] = (h[2] - 2.0 * h[1] + h[0]) / (dt * dt);
+                }
+            }
+            Core::SavitzkyGolay { weights, ring, head } => {
+                let n = weights[0].len();
+                for c in 0..self.channels {
+                    let r = &mut ring[c * n..(c + 1) * n];
+                    if prime {
+                        r.iter_mut().for_each(|v| *v = x[c]);
+                    }
+                    r[*head] = x[c];
+                    let (mut v, mut d, mut a) = (0.0, 0.0, 0.0);
+                    for k in 0..n {
+                        // Oldest sample sits just after the newest.
+                        let s = r[(*head + 1 + k) % n];
+                        v += weights[0][k] * s;
+                        d += weights[1][k] * s;
+                        a += weights[2][k] * s;
+                    }
+                    value[c] = v;
+                    rate[c] = d / dt;
+                    acc[c] = a / (dt * dt);
+                }
+                *head = (*head + 1) % n;
+            }
+        }
+    }
+}
+
+/// Steady state of a cascade for a constant input `u`.
+fn prime_sections(sections: &[Section], state: &mut [[f64; 2]], mut u: f64) {
+    for (s, z) in sections.iter().zip(state.iter_mut()) {
+        let [b0, b1, b2, a1, a2] = *s;
+        let y = u * (b0 + b1 + b2) / (1.0 + a1 + a2);
+        z[1] = b2 * u - a2 * y;
+        z[0] = b1 * u - a1 * y + z[1];
+        u = y;
+    }
+}

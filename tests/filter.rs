@@ -1,0 +1,163 @@
+//! Filters: coefficients against scipy.signal, delays against their closed forms.
+
+mod common;
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+use ergostream::pipeline::filter::{
+    butterworth_sos, dc_group_delay, savitzky_golay_weights, ChannelFilter, FilterKind,
+};
+use rand::Rng;
+use serde_json::{json, Value};
+
+const DESIGNS: [(usize, f64, f64); 4] = [(6, 2.5, 100.0), (2, 6.0, 100.0), (4, 10.0, 200.0), (8, 1.0, 60.0)];
+const WINDOWS: [usize; 3] = [2, 4, 7];
+
+fn scipy(spec: &Value) -> Value {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scipy_filters.py");
+    let mut child = Command::new("python3")
+        .arg(script)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 runs (pip install -r tests/requirements.txt)");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(spec.to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "scipy failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn max_diff(a: impl IntoIterator<Item = f64>, b: &Value) -> f64 {
+    a.into_iter()
+        .zip(b.as_array().unwrap())
+        .map(|(x, y)| (x - y.as_f64().unwrap()).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn coefficients_and_output_match_scipy() {
+    let mut rng = common::rng(5);
+    let x: Vec<f64> = (0..600)
+        .map(|k| (k as f64 * 0.05).sin() + 0.3 * rng.gen_range(-1.0..1.0) + 2.0)
+        .collect();
+    let spec = json!({
+        "butter": DESIGNS.iter().map(|d| json!([d.0, d.1, d.2])).collect::<Vec<_>>(),
+        "savgol": WINDOWS,
+        "sosfilt": { "design": [6, 2.5, 100.0], "x": x },
+    });
+    let reference = scipy(&spec);
+    let mut worst = 0.0f64;
+    for (d, want) in DESIGNS.iter().zip(reference["butter"].as_array().unwrap()) {
+        let ours = butterworth_sos(d.0, d.1, d.2).unwrap();
+        let want = want.as_array().unwrap();
+        assert_eq!(ours.len(), want.len(), "{d:?}");
+        for (s, w) in ours.iter().zip(want) {
+            let e = max_diff(s.iter().copied(), w);
+            worst = worst.max(e);
+            assert!(e <= 1e-12, "{d:?}: section {s:?} vs scipy {w}: {e:e}");
+        }
+    }
+    for (h, want) in WINDOWS.iter().zip(reference["savgol"].as_array().unwrap()) {
+        for (ours, w) in savitzky_golay_weights(*h).iter().zip(want.as_array().unwrap()) {
+            let e = max_diff(ours.iter().copied(), w);
+            worst = worst.max(e);
+            assert!(e <= 1e-12, "half window {h}: {ours:?} vs scipy {w}");
+        }
+    }
+    // The running filter (primed at the first sample, like sosfilt_zi) reproduces
+    // sosfilt; our value output is one sample late (aligned with its derivatives).
+    let mut f = ChannelFilter::new(
+        FilterKind::Butterworth {
+            order: 6,
+            cutoff_hz: 2.5,
+        },
+        1,
+        100.0,
+    )
+    .unwrap();
+    let (mut v, mut r, mut a) = ([0.0], [0.0], [0.0]);
+    let want = reference["sosfilt"].as_array().unwrap();
+    for (k, xk) in x.iter().enumerate() {
+        f.push(&[*xk], &mut v, &mut r, &mut a);
+        if k >= 1 {
+            let e = (v[0] - want[k - 1].as_f64().unwrap()).abs();
+            worst = worst.max(e);
+            assert!(e <= 1e-12, "sample {k}: {} vs scipy {}", v[0], want[k - 1]);
+        }
+    }
+    eprintln!("largest difference from scipy: {worst:.2e}");
+}
+
+/// The paper's filter delays a slow signal by about 1 / (wc sin(pi/12)) = 0.246 s.
+#[test]
+fn butterworth_delay_matches_its_closed_form() {
+    let sos = butterworth_sos(6, 2.5, 100.0).unwrap();
+    let delay_s = dc_group_delay(&sos) / 100.0;
+    let analog = 1.0 / (std::f64::consts::TAU * 2.5 * (std::f64::consts::PI / 12.0).sin());
+    assert!((delay_s - analog).abs() < 0.01 * analog, "{delay_s} vs {analog}");
+    // A slow sine comes out shifted by that delay (plus the differencing sample).
+    let mut f = ChannelFilter::new(
+        FilterKind::Butterworth {
+            order: 6,
+            cutoff_hz: 2.5,
+        },
+        1,
+        100.0,
+    )
+    .unwrap();
+    let w = std::f64::consts::TAU * 0.05;
+    let (mut v, mut r, mut a) = ([0.0], [0.0], [0.0]);
+    let mut worst = 0.0f64;
+    for k in 0..6000 {
+        let t = k as f64 / 100.0;
+        f.push(&[(w * t).sin()], &mut v, &mut r, &mut a);
+        if t > 20.0 {
+            let td = t - f.delay_s();
+            worst = worst.max((v[0] - (w * td).sin()).abs());
+            worst = worst.max((r[0] - w * (w * td).cos()).abs() / w);
+        }
+    }
+    assert!(worst < 1e-3, "{worst}");
+}
+
+/// Quadratics pass through the Savitzky–Golay filter exactly, `L` samples late, with
+/// exact first and second derivatives.
+#[test]
+fn savitzky_golay_is_exact_for_quadratics() {
+    for half in [1, 3, 4, 10] {
+        let mut f = ChannelFilter::new(FilterKind::SavitzkyGolay { half_window: half }, 2, 100.0).unwrap();
+        assert_eq!(f.delay_samples(), half as f64);
+        let p = |t: f64| [1.0 + 2.0 * t - 3.0 * t * t, -0.5 * t];
+        let (mut v, mut r, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        for k in 0..100 {
+            let t = k as f64 / 100.0;
+            f.push(&p(t), &mut v, &mut r, &mut a);
+            if k >= 2 * half {
+                let td = t - f.delay_s();
+                assert!((v[0] - p(td)[0]).abs() < 1e-11, "value {half} {k}");
+                assert!((r[0] - (2.0 - 6.0 * td)).abs() < 1e-9, "rate {half} {k}");
+                assert!((a[0] + 6.0).abs() < 1e-6, "acc {half} {k}: {}", a[0]);
+                assert!((r[1] + 0.5).abs() < 1e-9 && a[1].abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_parameters_are_refused() {
+    assert!(butterworth_sos(5, 2.5, 100.0).is_err());
+    assert!(butterworth_sos(6, 60.0, 100.0).is_err());
+    assert!(butterworth_sos(6, 2.5, 0.0).is_err());
+    assert!(ChannelFilter::new(FilterKind::SavitzkyGolay { half_window: 0 }, 1, 100.0).is_err());
+}
