@@ -41,14 +41,14 @@ pub type Section = [f64; 5];
 /// Second-order sections of a digital low-pass Butterworth filter of even `order`,
 /// cut-off `cutoff_hz`, sampled at `rate_hz`.
 pub fn butterworth_sos(order: usize, cutoff_hz: f64, rate_hz: f64) -> Result<Vec<Section>, FilterError> {
-    if !(rate_hz > 0.0) {
+    if rate_hz.is_nan() || rate_hz <= 0.0 {
         return Err(FilterError::Rate(rate_hz));
     }
-    if order < 2 || order > 12 || order % 2 != 0 {
+    if !(2..=12).contains(&order) || order % 2 != 0 {
         return Err(FilterError::Order(order));
     }
     let nyquist_hz = rate_hz / 2.0;
-    if !(cutoff_hz > 0.0 && cutoff_hz < nyquist_hz) {
+    if cutoff_hz.is_nan() || cutoff_hz <= 0.0 || cutoff_hz >= nyquist_hz {
         return Err(FilterError::Cutoff {
             cutoff_hz,
             nyquist_hz,
@@ -150,7 +150,7 @@ pub struct ChannelFilter {
 
 impl ChannelFilter {
     pub fn new(kind: FilterKind, channels: usize, rate_hz: f64) -> Result<Self, FilterError> {
-        if !(rate_hz > 0.0) {
+        if rate_hz.is_nan() || rate_hz <= 0.0 {
             return Err(FilterError::Rate(rate_hz));
         }
         let core = match kind {
