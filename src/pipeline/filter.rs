@@ -44,7 +44,7 @@ pub fn butterworth_sos(order: usize, cutoff_hz: f64, rate_hz: f64) -> Result<Vec
     if rate_hz.is_nan() || rate_hz <= 0.0 {
         return Err(FilterError::Rate(rate_hz));
     }
-    if !(2..=12).contains(&order) || order % 2 != 0 {
+    if !(2..=12).contains(&order) || !order.is_multiple_of(2) {
         return Err(FilterError::Order(order));
     }
     let nyquist_hz = rate_hz / 2.0;
