@@ -8,6 +8,10 @@ use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
 use nalgebra::Matrix3;
 use rand::Rng;
 
+fn all_measured(model: &ergostream::model::Model) -> Vec<bool> {
+    vec![true; model.n_frames()]
+}
+
 fn measured(model: &ergostream::model::Model) -> Vec<usize> {
     frame_sensors(model).into_iter().map(|(f, _)| f).collect()
 }
@@ -35,9 +39,10 @@ fn neutral_pose_is_solved_exactly() {
     );
     let data = common::fk(&model, &q0);
     let world_r: Vec<Matrix3<f64>> = data.world_from_frame.iter().map(|p| p.rotation).collect();
+    let all = all_measured(&model);
     let mut solver = AngleSolver::new(&model, plan);
     let mut q = vec![0.0; model.nv()];
-    solver.solve(&world_r, &mut q);
+    solver.solve(&world_r, &all, &mut q);
     assert!(q.iter().all(|v| v.abs() < 1e-12), "{q:?}");
 }
 
@@ -47,6 +52,7 @@ fn neutral_pose_is_solved_exactly() {
 fn random_postures_round_trip() {
     let model = common::paper();
     let plan = AnglePlan::new(&model, &measured(&model)).unwrap();
+    let all = all_measured(&model);
     let mut solver = AngleSolver::new(&model, plan.clone());
     let mut rng = common::rng(41);
     let mut worst = 0.0f64;
@@ -66,7 +72,7 @@ fn random_postures_round_trip() {
         let world_r: Vec<Matrix3<f64>> = data.world_from_frame.iter().map(|p| p.rotation).collect();
         // Start from a nearby previous solution, as in a stream.
         let mut q: Vec<f64> = truth.iter().map(|v| v + rng.gen_range(-0.2..0.2)).collect();
-        solver.solve(&world_r, &mut q);
+        solver.solve(&world_r, &all, &mut q);
         for (k, (a, b)) in q.iter().zip(&truth).enumerate() {
             let e = (a - b).abs();
             worst = worst.max(e);
@@ -89,6 +95,7 @@ fn elbow_residual_reports_the_off_axis_rotation() {
         .iter()
         .position(|&(p, c)| p == 27 && c == 30)
         .expect("elbow group");
+    let all = all_measured(&model);
     let mut solver = AngleSolver::new(&model, plan);
     let mut truth = vec![0.0; model.nv()];
     truth[model.variable_frames.iter().position(|&f| f == 28).unwrap()] = 0.7;
@@ -98,7 +105,7 @@ fn elbow_residual_reports_the_off_axis_rotation() {
     let extra = *nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.1).matrix();
     world_r[30] *= extra;
     let mut q = vec![0.0; model.nv()];
-    solver.solve(&world_r, &mut q);
+    solver.solve(&world_r, &all, &mut q);
     assert!(
         (solver.residual[elbow] - 0.1).abs() < 1e-9,
         "{}",
@@ -114,6 +121,7 @@ fn elbow_residual_reports_the_off_axis_rotation() {
 fn gimbal_lock_gives_finite_continuous_angles() {
     let model = common::paper();
     let plan = AnglePlan::new(&model, &measured(&model)).unwrap();
+    let all = all_measured(&model);
     let mut solver = AngleSolver::new(&model, plan.clone());
     // The L5/S1 group (frames 10 -> 23) is 3-DOF.
     let g = plan
@@ -138,7 +146,7 @@ fn gimbal_lock_gives_finite_continuous_angles() {
         truth[mid] = lock + (s - 0.5) * 0.02;
         let data = common::fk(&model, &truth);
         let world_r: Vec<Matrix3<f64>> = data.world_from_frame.iter().map(|p| p.rotation).collect();
-        solver.solve(&world_r, &mut q);
+        solver.solve(&world_r, &all, &mut q);
         found_lock |= solver.gimbal_locked[g];
         assert!(q.iter().all(|v| v.is_finite()), "step {step}");
         let jump = q
@@ -157,4 +165,85 @@ fn gimbal_lock_gives_finite_continuous_angles() {
         assert!(err < 1e-5, "step {step}: child orientation off by {err}");
     }
     assert!(found_lock, "the sweep never reached gimbal lock");
+}
+
+/// Joint rates from segment angular velocities (what gyroscopes measure) invert the
+/// Newton–Euler outward pass's angular velocities, with a rotating base.
+#[test]
+fn joint_rates_from_angular_velocities_round_trip() {
+    use ergostream::dynamics::{forward_kinematics, rnea, Data, State};
+    let model = common::paper();
+    let plan = AnglePlan::new(&model, &measured(&model)).unwrap();
+    let all = all_measured(&model);
+    let mut solver = AngleSolver::new(&model, plan.clone());
+    let mut rng = common::rng(43);
+    let mut state = State::new(&model);
+    let mut data = Data::new(&model);
+    let mut worst = 0.0f64;
+    let mut tried = 0;
+    while tried < 200 {
+        for k in 0..model.nv() {
+            state.q[k] = rng.gen_range(-1.2..1.2);
+            state.qd[k] = rng.gen_range(-3.0..3.0);
+        }
+        if plan.gimbal_margins(&state.q).any(|m| m < 0.05) {
+            continue;
+        }
+        tried += 1;
+        state.base.angular_vel_in_frame0 = common::random_vector(&mut rng, 1.0);
+        let base = Pose {
+            rotation: *nalgebra::Rotation3::new(common::random_vector(&mut rng, 3.0)).matrix(),
+            translation: nalgebra::Vector3::zeros(),
+        };
+        rnea(&model, &mut data, &state).unwrap();
+        forward_kinematics(&model, &mut data, &state.q, &base);
+        let world_r: Vec<Matrix3<f64>> = data.world_from_frame.iter().map(|p| p.rotation).collect();
+        let omega: Vec<nalgebra::Vector3<f64>> = (0..model.n_frames())
+            .map(|i| world_r[i] * data.omega[i])
+            .collect();
+        let mut q = state.q.clone();
+        solver.solve(&world_r, &all, &mut q);
+        let mut qd = vec![0.0; model.nv()];
+        solver.solve_rates(&omega, &all, &mut qd);
+        for k in 0..model.nv() {
+            let e = (qd[k] - state.qd[k]).abs();
+            worst = worst.max(e);
+            assert!(
+                e < 1e-9,
+                "state {tried}: variable {k}: {} vs {}",
+                qd[k],
+                state.qd[k]
+            );
+        }
+    }
+    eprintln!("joint rates: worst error {worst:.2e} rad/s over {tried} states");
+}
+
+/// A segment without a measurement keeps its joint's previous angles; the segments
+/// below it are still solved exactly relative to it.
+#[test]
+fn missing_segment_holds_its_joint() {
+    let model = common::paper();
+    let plan = AnglePlan::new(&model, &measured(&model)).unwrap();
+    let mut solver = AngleSolver::new(&model, plan.clone());
+    let mut rng = common::rng(44);
+    let truth: Vec<f64> = (0..model.nv()).map(|_| rng.gen_range(-0.8..0.8)).collect();
+    let data = common::fk(&model, &truth);
+    let world_r: Vec<Matrix3<f64>> = data.world_from_frame.iter().map(|p| p.rotation).collect();
+    let mut mask = all_measured(&model);
+    mask[27] = false; // right upper arm sensor missing
+    let mut q = vec![0.0; model.nv()];
+    solver.solve(&world_r, &mask, &mut q);
+    let shoulder = plan.group_frames().position(|(_, c)| c == 27).unwrap();
+    assert!(solver.held[shoulder]);
+    let back = common::fk(&model, &q);
+    // The forearm's orientation is still reproduced (the elbow absorbs what it can,
+    // the residual reports the rest); everything outside the right arm is exact.
+    for f in [10, 23, 37, 40, 43, 47, 20] {
+        assert!(
+            (back.world_from_frame[f].rotation - world_r[f]).norm() < 1e-9,
+            "frame {f}"
+        );
+    }
+    assert!(q.iter().all(|v| v.is_finite()));
 }

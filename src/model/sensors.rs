@@ -2,7 +2,7 @@
 //! segment frame the joint-angle solver needs.
 
 use ergostream_proto::SensorSite;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use super::Model;
 
@@ -56,4 +56,12 @@ pub fn frame_sensors(model: &Model) -> Vec<(usize, Vec<SensorSite>)> {
     }
     out.sort_by_key(|(f, _)| *f);
     out
+}
+
+/// `world_R_frame0` for a subject facing `heading` (rad, from world x toward world y):
+/// frame 0 (x left, y up, z forward) into the world (z up).
+pub fn world_from_frame0(heading: f64) -> Matrix3<f64> {
+    // Columns: frame-0 x (left) -> world y, y (up) -> world z, z (forward) -> world x.
+    let base = Matrix3::from_columns(&[Vector3::y(), Vector3::z(), Vector3::x()]);
+    *Rotation3::from_axis_angle(&Vector3::z_axis(), heading).matrix() * base
 }

@@ -204,10 +204,16 @@ pub struct AngleSolver {
     /// World orientation of each frame of the *model*, after a solve (measured frames
     /// only are filled).
     model_world: Vec<Matrix3<f64>>,
+    /// World angular velocity of each measured frame of the model, rad/s.
+    model_omega: Vec<Vector3<f64>>,
+    /// World directions of each group's joint axes, after a solve.
+    axes: Vec<[Vector3<f64>; 3]>,
     /// Rotation left over per group, rad (0 for an exact fit).
     pub residual: Vec<f64>,
     /// Groups that were gimbal-locked in the last solve.
     pub gimbal_locked: Vec<bool>,
+    /// Groups whose child was not measured in the last solve (angles held).
+    pub held: Vec<bool>,
 }
 
 impl AngleSolver {
@@ -216,67 +222,151 @@ impl AngleSolver {
         AngleSolver {
             plan,
             model_world: vec![Matrix3::identity(); model.n_frames()],
+            model_omega: vec![Vector3::zeros(); model.n_frames()],
+            axes: vec![[Vector3::zeros(); 3]; n],
             residual: vec![0.0; n],
             gimbal_locked: vec![false; n],
+            held: vec![false; n],
         }
     }
 
     /// Joint angles (rad) from measured world orientations `world_r[frame]` (only the
-    /// plan's measured frames are read). `q` holds the previous angles on entry (zeros
-    /// to start) and the new ones, unwrapped against them, on return.
-    pub fn solve(&mut self, world_r: &[Matrix3<f64>], q: &mut [f64]) {
+    /// plan's measured frames are read; frame 0 must be given). `q` holds the previous
+    /// angles on entry (zeros to start) and the new ones, unwrapped against them, on
+    /// return. Frames with `measured[frame] == false` keep their group's previous
+    /// angles.
+    pub fn solve(&mut self, world_r: &[Matrix3<f64>], measured: &[bool], q: &mut [f64]) {
         self.model_world[0] = world_r[0];
         for (gi, g) in self.plan.groups.iter().enumerate() {
-            let p_r_c = self.model_world[g.parent].transpose() * world_r[g.child];
-            let m = g.prefix.transpose() * p_r_c * g.suffix.transpose();
+            let base = self.model_world[g.parent] * g.prefix;
+            let held = !measured[g.child];
+            let m = if held {
+                Matrix3::identity()
+            } else {
+                base.transpose() * world_r[g.child] * g.suffix.transpose()
+            };
             let mut locked = false;
-            let chain = match g.vars.len() {
+            let (chain, axes) = match g.vars.len() {
                 1 => {
-                    let a = z_angle(&m);
-                    q[g.vars[0]] = q[g.vars[0]] + wrap(a - q[g.vars[0]]);
-                    rot_z(q[g.vars[0]])
+                    if !held {
+                        let a = z_angle(&m);
+                        q[g.vars[0]] += wrap(a - q[g.vars[0]]);
+                    }
+                    (
+                        rot_z(q[g.vars[0]]),
+                        [base * Vector3::z(), Vector3::zeros(), Vector3::zeros()],
+                    )
                 }
                 _ => {
                     let (s2, s3, o2, o3) = g.twist;
-                    let prev = [q[g.vars[0]], q[g.vars[1]], q[g.vars[2]]];
-                    let cb = (-m[(2, 2)] / (s2 * s3)).clamp(-1.0, 1.0);
-                    let sb_abs = (1.0 - cb * cb).sqrt();
-                    let candidates: [[f64; 3]; 2] = if sb_abs < GIMBAL_SIN {
-                        locked = true;
-                        // Only a combination of the outer angles is defined: keep the
-                        // first, give the rest to the third.
-                        let b = if cb > 0.0 { 0.0 } else { std::f64::consts::PI };
-                        let a = prev[0];
-                        let k = rot_x(s2.asin()) * rot_z(b) * rot_x(s3.asin());
-                        let c = z_angle(&(k.transpose() * rot_z(a).transpose() * m));
-                        [[a, b - o2, c - o3]; 2]
-                    } else {
-                        let branch = |sb: f64| {
-                            let a = (m[(1, 2)] / (s3 * sb)).atan2(m[(0, 2)] / (s3 * sb));
-                            let c = (-m[(2, 1)] / (s2 * sb)).atan2(m[(2, 0)] / (s2 * sb));
-                            [a, sb.atan2(cb) - o2, c - o3]
-                        };
-                        [branch(sb_abs), branch(-sb_abs)]
-                    };
-                    let distance = |c: &[f64; 3]| (0..3).map(|k| wrap(c[k] - prev[k]).abs()).sum::<f64>();
-                    let best = if distance(&candidates[0]) <= distance(&candidates[1]) {
-                        candidates[0]
-                    } else {
-                        candidates[1]
-                    };
-                    for k in 0..3 {
-                        q[g.vars[k]] = prev[k] + wrap(best[k] - prev[k]);
+                    if !held {
+                        locked = solve_three(&m, g.twist, [g.vars[0], g.vars[1], g.vars[2]], q);
                     }
-                    rot_z(q[g.vars[0]])
-                        * rot_x(s2.asin())
-                        * rot_z(o2 + q[g.vars[1]])
-                        * rot_x(s3.asin())
-                        * rot_z(o3 + q[g.vars[2]])
+                    let r1 = rot_z(q[g.vars[0]]) * rot_x(s2.asin());
+                    let r2 = r1 * rot_z(o2 + q[g.vars[1]]) * rot_x(s3.asin());
+                    let chain = r2 * rot_z(o3 + q[g.vars[2]]);
+                    (
+                        chain,
+                        [
+                            base * Vector3::z(),
+                            base * r1 * Vector3::z(),
+                            base * r2 * Vector3::z(),
+                        ],
+                    )
                 }
             };
             self.gimbal_locked[gi] = locked;
-            self.residual[gi] = rotation_angle(&(chain.transpose() * m));
-            self.model_world[g.child] = self.model_world[g.parent] * g.prefix * chain * g.suffix;
+            self.held[gi] = held;
+            self.residual[gi] = if held {
+                0.0
+            } else {
+                rotation_angle(&(chain.transpose() * m))
+            };
+            self.axes[gi] = axes;
+            self.model_world[g.child] = base * chain * g.suffix;
         }
     }
+
+    /// Joint rates (rad/s) from measured world angular velocities `world_omega[frame]`
+    /// of the measured frames, after [`Self::solve`]: per group, the least-squares
+    /// `q'` with `sum_k axis_k q'_k = omega_child - omega_parent(model)` (damped near
+    /// gimbal lock). Unmeasured frames keep their group's previous rates.
+    pub fn solve_rates(&mut self, world_omega: &[Vector3<f64>], measured: &[bool], qd: &mut [f64]) {
+        self.model_omega[0] = world_omega[0];
+        for (gi, g) in self.plan.groups.iter().enumerate() {
+            let a = &self.axes[gi];
+            if measured[g.child] {
+                let d = world_omega[g.child] - self.model_omega[g.parent];
+                match g.vars.len() {
+                    1 => qd[g.vars[0]] = a[0].dot(&d),
+                    _ => {
+                        let j = Matrix3::from_columns(a);
+                        // Exact where the axes are independent; damped least squares
+                        // near gimbal lock.
+                        let x = match j.try_inverse() {
+                            Some(inv) if j.determinant().abs() > GIMBAL_SIN => inv * d,
+                            _ => {
+                                let jt = j.transpose();
+                                (jt * j + Matrix3::identity() * RATE_DAMPING)
+                                    .try_inverse()
+                                    .map_or(Vector3::zeros(), |inv| inv * (jt * d))
+                            }
+                        };
+                        for k in 0..3 {
+                            qd[g.vars[k]] = x[k];
+                        }
+                    }
+                }
+            }
+            let mut w = self.model_omega[g.parent];
+            for (k, &v) in g.vars.iter().enumerate() {
+                w += a[k] * qd[v];
+            }
+            self.model_omega[g.child] = w;
+        }
+    }
+}
+
+/// Damping added to `J^T J` in the joint-rate least squares (dimensionless; the axes
+/// are unit vectors).
+pub const RATE_DAMPING: f64 = 1e-6;
+
+/// Solves `m = Rz(q1) Rx(a2) Rz(o2 + q2) Rx(a3) Rz(o3 + q3)` for the three angles, the
+/// branch nearest the previous values in `q`; true when gimbal-locked.
+fn solve_three(
+    m: &Matrix3<f64>,
+    (s2, s3, o2, o3): (f64, f64, f64, f64),
+    vars: [usize; 3],
+    q: &mut [f64],
+) -> bool {
+    let prev = [q[vars[0]], q[vars[1]], q[vars[2]]];
+    let cb = (-m[(2, 2)] / (s2 * s3)).clamp(-1.0, 1.0);
+    let sb_abs = (1.0 - cb * cb).sqrt();
+    let locked = sb_abs < GIMBAL_SIN;
+    let candidates: [[f64; 3]; 2] = if locked {
+        // Only a combination of the outer angles is defined: keep the first, give the
+        // rest to the third.
+        let b = if cb > 0.0 { 0.0 } else { std::f64::consts::PI };
+        let a = prev[0];
+        let k = rot_x(s2.asin()) * rot_z(b) * rot_x(s3.asin());
+        let c = z_angle(&(k.transpose() * rot_z(a).transpose() * m));
+        [[a, b - o2, c - o3]; 2]
+    } else {
+        let branch = |sb: f64| {
+            let a = (m[(1, 2)] / (s3 * sb)).atan2(m[(0, 2)] / (s3 * sb));
+            let c = (-m[(2, 1)] / (s2 * sb)).atan2(m[(2, 0)] / (s2 * sb));
+            [a, sb.atan2(cb) - o2, c - o3]
+        };
+        [branch(sb_abs), branch(-sb_abs)]
+    };
+    let distance = |c: &[f64; 3]| (0..3).map(|k| wrap(c[k] - prev[k]).abs()).sum::<f64>();
+    let best = if distance(&candidates[0]) <= distance(&candidates[1]) {
+        candidates[0]
+    } else {
+        candidates[1]
+    };
+    for k in 0..3 {
+        q[vars[k]] = prev[k] + wrap(best[k] - prev[k]);
+    }
+    locked
 }

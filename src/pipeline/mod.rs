@@ -3,4 +3,5 @@
 //! compression → threshold monitor.
 
 pub mod angles;
+pub mod calibrate;
 pub mod filter;

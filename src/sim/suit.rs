@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::dynamics::{Data, STANDARD_GRAVITY};
 use crate::model::sensors::sensor_placement;
+pub use crate::model::sensors::world_from_frame0;
 use crate::model::Model;
 
 /// Sensor imperfections. All zero: exact values.
@@ -74,14 +75,6 @@ struct Mount {
     gyro_bias: Vector3<f64>,
     /// rad/s about world z
     heading_drift: f64,
-}
-
-/// `world_R_frame0` for a subject facing `heading` (rad, from world x toward world y):
-/// frame 0 (x left, y up, z forward) into the world (z up).
-pub fn world_from_frame0(heading: f64) -> Matrix3<f64> {
-    // Columns: frame-0 x (left) -> world y, y (up) -> world z, z (forward) -> world x.
-    let base = Matrix3::from_columns(&[Vector3::y(), Vector3::z(), Vector3::x()]);
-    *Rotation3::from_axis_angle(&Vector3::z_axis(), heading).matrix() * base
 }
 
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {

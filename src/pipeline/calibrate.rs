@@ -1,0 +1,163 @@
+//! Sensor-to-segment calibration from a still N-pose.
+//!
+//! While the subject stands still in the N-pose (all joint angles zero), each sensor's
+//! measured orientation `world_R_sensor` equals `world_R_frame0 · frame0_R_f(0) ·
+//! f_R_sensor`. The tilt of `world_R_frame0` is known (upright, frame-0 y up); its
+//! heading is not observable from one still pose, so it is taken as the circular mean
+//! of the headings the sensors imply when their mounting rotations are assumed to be
+//! zero. Misalignments about the vertical average out over the 16 sensors (an error
+//! of `h` in the heading mixes a fraction `sin h` of the sagittal moments into the
+//! lateral ones). The mounting rotation of each sensor then follows exactly:
+//! `f_R_sensor = frame0_R_f(0)^T · world_R_frame0^T · world_R_sensor`. Gyroscope biases
+//! are the mean rates over the still window.
+
+use ergostream_proto::{ImuFrame, SensorSite, N_SENSORS};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector4};
+
+use crate::dynamics::{forward_kinematics, Data, Pose};
+use crate::model::sensors::{sensor_placement, world_from_frame0};
+use crate::model::Model;
+
+/// When the subject counts as standing still.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StillnessConfig {
+    /// How long the N-pose must be held, s.
+    pub hold_s: f64,
+    /// Largest angular rate of any sensor, rad/s.
+    pub max_gyro_rad_s: f64,
+    /// Largest free acceleration of any sensor, m/s^2.
+    pub max_free_acc_m_s2: f64,
+}
+
+impl Default for StillnessConfig {
+    fn default() -> Self {
+        StillnessConfig {
+            hold_s: 1.0,
+            max_gyro_rad_s: 0.15,
+            max_free_acc_m_s2: 0.6,
+        }
+    }
+}
+
+/// The result: how each sensor sits on its segment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// `f_R_sensor` per sensor (index = [`SensorSite`]).
+    pub mount: [Matrix3<f64>; N_SENSORS],
+    /// Gyroscope bias per sensor, sensor frame, rad/s.
+    pub gyro_bias: [Vector3<f64>; N_SENSORS],
+    /// Direction the subject faced, rad, from world x toward world y.
+    pub heading_rad: f64,
+    /// Sensor time of the last frame of the still window, ns.
+    pub timestamp_ns: u64,
+}
+
+/// Watches frames for a still N-pose and calibrates from it.
+#[derive(Debug, Clone)]
+pub struct Calibrator {
+    config: StillnessConfig,
+    /// `frame0_R_f(0)` of each sensor's frame.
+    neutral: [Matrix3<f64>; N_SENSORS],
+    frames_needed: usize,
+    count: usize,
+    quat_sum: [Vector4<f64>; N_SENSORS],
+    gyro_sum: [Vector3<f64>; N_SENSORS],
+    /// Whether a calibration is wanted (at start, and on request).
+    pub armed: bool,
+}
+
+impl Calibrator {
+    pub fn new(model: &Model, config: StillnessConfig, rate_hz: f64) -> Self {
+        let mut data = Data::new(model);
+        forward_kinematics(model, &mut data, &vec![0.0; model.nv()], &Pose::identity());
+        let neutral = std::array::from_fn(|i| {
+            let (frame, _) = sensor_placement(model, SensorSite::ALL[i]);
+            data.world_from_frame[frame].rotation
+        });
+        Calibrator {
+            config,
+            neutral,
+            frames_needed: ((config.hold_s * rate_hz).round() as usize).max(1),
+            count: 0,
+            quat_sum: [Vector4::zeros(); N_SENSORS],
+            gyro_sum: [Vector3::zeros(); N_SENSORS],
+            armed: true,
+        }
+    }
+
+    /// Calibrate again at the next still N-pose.
+    pub fn request(&mut self) {
+        self.armed = true;
+        self.count = 0;
+    }
+
+    /// Frames of stillness collected so far.
+    pub fn progress(&self) -> (usize, usize) {
+        (self.count, self.frames_needed)
+    }
+
+    fn is_still(&self, frame: &ImuFrame) -> bool {
+        frame.valid_mask == (1 << N_SENSORS) - 1
+            && frame.samples.iter().all(|s| {
+                let g = Vector3::from(s.gyro_sensor.map(f64::from));
+                let a = Vector3::from(s.free_acc_world.map(f64::from));
+                g.norm() <= self.config.max_gyro_rad_s && a.norm() <= self.config.max_free_acc_m_s2
+            })
+    }
+
+    /// Feeds one checked frame; returns the calibration when an armed still window
+    /// completes (all 16 sensors present and still for the whole window).
+    pub fn push(&mut self, frame: &ImuFrame) -> Option<Calibration> {
+        if !self.armed {
+            return None;
+        }
+        if !self.is_still(frame) {
+            self.count = 0;
+            return None;
+        }
+        for (i, s) in frame.samples.iter().enumerate() {
+            let q = Vector4::from(s.orientation_wxyz.map(f64::from));
+            if self.count == 0 {
+                self.quat_sum[i] = q;
+                self.gyro_sum[i] = Vector3::from(s.gyro_sensor.map(f64::from));
+            } else {
+                // q and -q are the same rotation: add the one nearer the running mean.
+                self.quat_sum[i] += if q.dot(&self.quat_sum[i]) < 0.0 { -q } else { q };
+                self.gyro_sum[i] += Vector3::from(s.gyro_sensor.map(f64::from));
+            }
+        }
+        self.count += 1;
+        if self.count < self.frames_needed {
+            return None;
+        }
+        self.armed = false;
+        let n = self.count as f64;
+        self.count = 0;
+        let world_r_sensor: [Matrix3<f64>; N_SENSORS] = std::array::from_fn(|i| {
+            let m = self.quat_sum[i].normalize();
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(m[0], m[1], m[2], m[3]));
+            *q.to_rotation_matrix().matrix()
+        });
+        let (mut sin_sum, mut cos_sum) = (0.0, 0.0);
+        for i in 0..N_SENSORS {
+            // Frame-0 z (forward) in the world, if the sensor sat exactly on its frame.
+            let forward = world_r_sensor[i] * self.neutral[i].transpose() * Vector3::z();
+            sin_sum += forward.y;
+            cos_sum += forward.x;
+        }
+        let heading_rad = sin_sum.atan2(cos_sum);
+        let w0 = world_from_frame0(heading_rad);
+        Some(Calibration {
+            mount: std::array::from_fn(|i| self.neutral[i].transpose() * w0.transpose() * world_r_sensor[i]),
+            gyro_bias: std::array::from_fn(|i| self.gyro_sum[i] / n),
+            heading_rad,
+            timestamp_ns: frame.timestamp_ns,
+        })
+    }
+}
+
+/// `world_R_sensor` of a sample as a rotation matrix.
+pub fn sample_rotation(wxyz: &[f32; 4]) -> Matrix3<f64> {
+    let q = nalgebra::Quaternion::new(wxyz[0] as f64, wxyz[1] as f64, wxyz[2] as f64, wxyz[3] as f64);
+    *Rotation3::from(UnitQuaternion::from_quaternion(q)).matrix()
+}
