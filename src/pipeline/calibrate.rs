@@ -139,9 +139,9 @@ impl Calibrator {
             *q.to_rotation_matrix().matrix()
         });
         let (mut sin_sum, mut cos_sum) = (0.0, 0.0);
-        for i in 0..N_SENSORS {
+        for (r, neutral) in world_r_sensor.iter().zip(&self.neutral) {
             // Frame-0 z (forward) in the world, if the sensor sat exactly on its frame.
-            let forward = world_r_sensor[i] * self.neutral[i].transpose() * Vector3::z();
+            let forward = r * neutral.transpose() * Vector3::z();
             sin_sum += forward.y;
             cos_sum += forward.x;
         }
