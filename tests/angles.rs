@@ -205,17 +205,11 @@ fn joint_rates_from_angular_velocities_round_trip() {
         solver.solve(&world_r, &all, &mut q);
         let mut qd = vec![0.0; model.nv()];
         solver.solve_rates(&omega, &all, &mut qd);
-        for k in 0..model.nv() {
-            let e = (qd[k] - state.qd[k]).abs();
+        for (k, (got, want)) in qd.iter().zip(&state.qd).enumerate() {
+            let e = (got - want).abs();
             worst = worst.max(e);
-            assert!(
-                e < 1e-9,
-                "state {tried}: variable {k}: {} vs {}",
-                qd[k],
-                state.qd[k]
-            );
+            assert!(e < 1e-9, "state {tried}: variable {k}: {got} vs {want}");
         }
-    }
     eprintln!("joint rates: worst error {worst:.2e} rad/s over {tried} states");
 }
 
