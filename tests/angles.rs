@@ -210,6 +210,7 @@ fn joint_rates_from_angular_velocities_round_trip() {
             worst = worst.max(e);
             assert!(e < 1e-9, "state {tried}: variable {k}: {got} vs {want}");
         }
+    }
     eprintln!("joint rates: worst error {worst:.2e} rad/s over {tried} states");
 }
 
