@@ -34,8 +34,12 @@ pub enum Command {
     Demo(crate::demo::DemoArgs),
     /// Simulate 16-IMU suits on workers and publish them over iceoryx2.
     Simulate(crate::simulate::SimulateArgs),
-    /// Print a topic of one subject (imu, truth) as it arrives.
+    /// Print a topic of one subject (imu, truth, joints, loads, alerts, ...) as it
+    /// arrives.
     Subscribe(crate::subscribe::SubscribeArgs),
+    /// The service: calibration, joint angles, filtering, Newton-Euler loads and L5/S1
+    /// alerts for each subject, live over iceoryx2.
+    Run(crate::service::RunArgs),
 }
 
 /// Where processes meet over iceoryx2.
@@ -187,6 +191,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo(args) => crate::demo::run_demo(&args),
         Command::Simulate(args) => crate::simulate::run(&args),
         Command::Subscribe(args) => crate::subscribe::run(&args),
+        Command::Run(args) => crate::service::run(&args),
     }
 }
 

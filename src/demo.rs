@@ -95,9 +95,9 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
         movement.name,
         frames,
         args.rate_hz,
-        movement.load.map_or(0.0, |l| l.2),
-        movement.load.map_or(0.0, |l| l.0),
-        movement.load.map_or(0.0, |l| l.1),
+        movement.loads.first().map_or(0.0, |l| l.2),
+        movement.loads.first().map_or(0.0, |l| l.0),
+        movement.loads.first().map_or(0.0, |l| l.1),
         model.name
     );
     println!("lowest palm height {lowest_palm:.3} m");

@@ -7,6 +7,7 @@
 //! sensor host, whose sequence starts again) tracking restarts.
 
 use std::fmt;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use ergostream_proto::{ImuFrame, N_SENSORS};
 use iceoryx2::prelude::*;
@@ -168,13 +169,22 @@ pub enum StreamEnd {
 
 /// Blocks on `sub`'s listener (WaitSet with a deadline) and calls `on` for every
 /// frame and every change of the source's state, until `on` returns
-/// [`CallbackProgression::Stop`] or the process is asked to terminate.
+/// [`CallbackProgression::Stop`] or the process is asked to terminate: by SIGINT or
+/// SIGTERM (iceoryx2's handling) when `stop` is `None`, else by `stop` turning true
+/// (checked at least every [`SOURCE_LOST_AFTER`]).
 pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     sub: &StreamSubscriber<T>,
+    stop: Option<&AtomicBool>,
     mut on: impl FnMut(StreamEvent<'_, T>) -> CallbackProgression,
 ) -> Result<StreamEnd, IpcError> {
+    let stop_requested = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
     let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(if stop.is_some() {
+            SignalHandlingMode::Disabled
+        } else {
+            SignalHandlingMode::HandleTerminationRequests
+        })
         .create::<ipc::Service>()
         .map_err(|e| IpcError::Wait(format!("{e:?}")))?;
     let guard = waitset
@@ -218,6 +228,9 @@ pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         return failure.map_or(Ok(StreamEnd::Stopped), Err);
     }
     let result = waitset.wait_and_process(|id| {
+        if stop_requested() {
+            return CallbackProgression::Stop;
+        }
         let mut died = false;
         if id.has_event_from(&guard) {
             died = sub.drain_events().publisher_died;
@@ -249,6 +262,7 @@ pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         return Err(e);
     }
     match result {
+        _ if stop_requested() => Ok(StreamEnd::Signal),
         _ if stopped => Ok(StreamEnd::Stopped),
         Ok(_) => Ok(StreamEnd::Signal),
         Err(e) => Err(IpcError::Wait(format!("{e:?}"))),

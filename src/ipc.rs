@@ -26,7 +26,9 @@ pub const DEAD_EVENT: usize = 3;
 /// blocks the publisher; it sees a sequence gap).
 pub const BUFFER_FRAMES: usize = 64;
 pub const HISTORY_FRAMES: usize = 50;
-pub const MAX_PUBLISHERS: usize = 2;
+/// Publishers per service: a source and a replacement starting while it stops, or
+/// several scales and scanners on the hand-load topic.
+pub const MAX_PUBLISHERS: usize = 4;
 pub const MAX_SUBSCRIBERS: usize = 16;
 pub const MAX_NODES: usize = 40;
 
@@ -52,6 +54,9 @@ pub enum IpcError {
 #[derive(Debug, Clone)]
 pub struct IpcSettings {
     pub config: Config,
+    /// Whether iceoryx2 handles SIGINT/SIGTERM for nodes made here (off when the
+    /// process handles signals itself).
+    pub handle_signals: bool,
 }
 
 impl IpcSettings {
@@ -72,7 +77,10 @@ impl IpcSettings {
             config.global.prefix = FileName::new(prefix.as_bytes())
                 .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
         }
-        Ok(IpcSettings { config })
+        Ok(IpcSettings {
+            config,
+            handle_signals: true,
+        })
     }
 
     pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcError> {
@@ -80,6 +88,11 @@ impl IpcSettings {
         NodeBuilder::new()
             .name(&name)
             .config(&self.config)
+            .signal_handling_mode(if self.handle_signals {
+                SignalHandlingMode::HandleTerminationRequests
+            } else {
+                SignalHandlingMode::Disabled
+            })
             .create::<ipc::Service>()
             .map_err(|e| IpcError::Node(format!("{e:?}")))
     }

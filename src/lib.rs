@@ -14,6 +14,7 @@ pub mod ingest;
 pub mod ipc;
 pub mod model;
 pub mod pipeline;
+pub mod service;
 pub mod sim;
 pub mod simulate;
 pub mod subscribe;

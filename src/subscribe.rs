@@ -4,7 +4,10 @@ use std::io::Write;
 
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
-use ergostream_proto::{ImuFrame, SensorSite, Topic, TruthFrame};
+use ergostream_proto::{
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, SensorSite, Topic,
+    TruthFrame,
+};
 use iceoryx2::prelude::CallbackProgression;
 
 use crate::cli::IpcArgs;
@@ -20,7 +23,7 @@ pub enum Format {
 
 #[derive(Debug, Clone, Args)]
 pub struct SubscribeArgs {
-    /// imu or truth.
+    /// imu, truth, joints, loads, alerts, cumulative, hand_load or control.
     pub topic: String,
     #[arg(long, default_value_t = 1)]
     pub subject: u32,
@@ -59,7 +62,7 @@ impl Latencies {
 
 fn print_imu(out: &mut impl Write, f: &ImuFrame, format: Format) -> std::io::Result<()> {
     match format {
-        Format::Jsonl => writeln!(out, "{}", serde_json::to_string(f).expect("frames serialize")),
+        Format::Jsonl => jsonl(out, f),
         Format::Table => {
             let w = &f.samples[SensorSite::Waist as usize];
             writeln!(
@@ -85,7 +88,7 @@ fn print_imu(out: &mut impl Write, f: &ImuFrame, format: Format) -> std::io::Res
 
 fn print_truth(out: &mut impl Write, f: &TruthFrame, format: Format) -> std::io::Result<()> {
     match format {
-        Format::Jsonl => writeln!(out, "{}", serde_json::to_string(f).expect("frames serialize")),
+        Format::Jsonl => jsonl(out, f),
         Format::Table => writeln!(
             out,
             "{:>8} {:>14.3}  load {:>5.1} kg  L5/S1 extension {:+8.2}  lateral {:+7.2}  twist {:+7.2} N m",
@@ -99,6 +102,91 @@ fn print_truth(out: &mut impl Write, f: &TruthFrame, format: Format) -> std::io:
     }
 }
 
+fn jsonl<T: serde::Serialize>(out: &mut impl Write, f: &T) -> std::io::Result<()> {
+    writeln!(out, "{}", serde_json::to_string(f).expect("frames serialize"))
+}
+
+fn print_joints(out: &mut impl Write, f: &JointFrame, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(
+            out,
+            "{:>8} {:>14.3}  delay {:>4.0} ms  flags {:#04x}  L5/S1 q ({:+.3} {:+.3} {:+.3}) rad  qd ({:+.3} {:+.3} {:+.3}) rad/s",
+            f.sequence,
+            f.estimate_time_ns as f64 * 1e-9,
+            f.delay_ns as f64 * 1e-6,
+            f.flags,
+            f.q[18],
+            f.q[19],
+            f.q[20],
+            f.qd[18],
+            f.qd[19],
+            f.qd[20]
+        ),
+    }
+}
+
+fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(
+            out,
+            "{:>8} {:>14.3}  load {:>5.1} kg  L5/S1 extension {:+8.2}  lateral {:+7.2}  twist {:+7.2} N m  compression {:7.0} N  flags {:#04x}",
+            f.sequence,
+            f.estimate_time_ns as f64 * 1e-9,
+            f.hand_load_kg,
+            f.named[0],
+            f.named[1],
+            f.named[2],
+            f.l5s1_compression_n,
+            f.flags
+        ),
+    }
+}
+
+fn print_alert(out: &mut impl Write, f: &AlertEvent, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(out, "{}", crate::service::describe_alert(f)),
+    }
+}
+
+fn print_cumulative(out: &mut impl Write, f: &CumulativeLoad, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(
+            out,
+            "{:>14.3}  {} frames  {} lifts  extension impulse {:.0} N m s  {:.1} s above warning  peaks {:.0} N m / {:.0} N",
+            f.timestamp_ns as f64 * 1e-9,
+            f.frames,
+            f.lifts,
+            f.extension_impulse_nms,
+            f.seconds_above_warning,
+            f.peak_extension_nm,
+            f.peak_compression_n
+        ),
+    }
+}
+
+fn print_hand_load(out: &mut impl Write, f: &HandLoad, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(out, "{:>14.3}  {:.2} kg", f.timestamp_ns as f64 * 1e-9, f.kg),
+    }
+}
+
+fn print_control(out: &mut impl Write, f: &Control, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(
+            out,
+            "{:>14.3}  command {}",
+            f.timestamp_ns as f64 * 1e-9,
+            f.command
+        ),
+    }
+}
+
 fn header(topic: Topic, format: Format) {
     if let Format::Table = format {
         match topic {
@@ -106,14 +194,16 @@ fn header(topic: Topic, format: Format) {
                 "{:>8} {:>14} {:>5}  (waist sensor)",
                 "sequence", "time s", "valid"
             ),
-            Topic::Truth => println!("{:>8} {:>14}", "sequence", "time s"),
+            Topic::Truth | Topic::Joints | Topic::Loads => println!("{:>8} {:>14}", "sequence", "time s"),
+            _ => {}
         }
     }
 }
 
 pub fn run(args: &SubscribeArgs) -> Result<()> {
     let Some(topic) = Topic::parse(&args.topic) else {
-        bail!("unknown topic `{}` (known: imu, truth)", args.topic);
+        let known: Vec<&str> = Topic::ALL.iter().map(|t| t.name()).collect();
+        bail!("unknown topic `{}` (known: {})", args.topic, known.join(", "));
     };
     let settings = args.ipc.settings()?;
     let node = settings.node(&format!("ergostream-subscribe-{}", std::process::id()))?;
@@ -150,8 +240,8 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
                         // flood the terminal.
                         if rejected <= 5 || rejected.is_multiple_of(100) {
                             eprintln!(
-                                "subject {subject}: frame {} rejected ({rejected} so far): {reason}",
-                                f.sequence
+                                "subject {subject}: frame stamped {} ns rejected ({rejected} so far): {reason}",
+                                $stamp(f)
                             );
                         }
                         return CallbackProgression::Continue;
@@ -172,11 +262,21 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
             CallbackProgression::Continue
         }};
     }
+    // Topics without ingest checks.
+    macro_rules! plain {
+        ($ty:ty, $print:expr, $stamp:expr) => {{
+            let sub = StreamSubscriber::<$ty>::new(&node, topic, subject)?;
+            status("subscribed, waiting for frames");
+            run_stream(&node, &sub, None, |ev| {
+                handle!(ev, $print, $stamp, |_f: &$ty| Ok::<(), String>(()))
+            })?
+        }};
+    }
     let end = match topic {
         Topic::Imu => {
             let sub = StreamSubscriber::<ImuFrame>::new(&node, topic, subject)?;
             status("subscribed, waiting for frames");
-            run_stream(&node, &sub, |ev| {
+            run_stream(&node, &sub, None, |ev| {
                 handle!(ev, print_imu, |f: &ImuFrame| f.timestamp_ns, |f: &ImuFrame| {
                     if f.sequence == 0 {
                         check.source_reset();
@@ -185,18 +285,14 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
                 })
             })?
         }
-        Topic::Truth => {
-            let sub = StreamSubscriber::<TruthFrame>::new(&node, topic, subject)?;
-            status("subscribed, waiting for frames");
-            run_stream(&node, &sub, |ev| {
-                handle!(
-                    ev,
-                    print_truth,
-                    |f: &TruthFrame| f.timestamp_ns,
-                    |_f: &TruthFrame| Ok::<(), String>(())
-                )
-            })?
-        }
+        Topic::Truth => plain!(TruthFrame, print_truth, |f: &TruthFrame| f.timestamp_ns),
+        Topic::Joints => plain!(JointFrame, print_joints, |f: &JointFrame| f.timestamp_ns),
+        Topic::Loads => plain!(LoadFrame, print_loads, |f: &LoadFrame| f.timestamp_ns),
+        Topic::Alerts => plain!(AlertEvent, print_alert, |f: &AlertEvent| f.start_ns),
+        Topic::Cumulative => plain!(CumulativeLoad, print_cumulative, |f: &CumulativeLoad| f
+            .timestamp_ns),
+        Topic::HandLoad => plain!(HandLoad, print_hand_load, |f: &HandLoad| f.timestamp_ns),
+        Topic::Control => plain!(Control, print_control, |f: &Control| f.timestamp_ns),
     };
     out.flush()?;
     if let Some(e) = write_error {

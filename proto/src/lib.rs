@@ -18,6 +18,25 @@ pub const N_JOINT_VARIABLES: usize = 38;
 /// Named load outputs of the paper model (14 joints x 3 components).
 pub const N_NAMED_OUTPUTS: usize = 42;
 
+/// Frames of the paper model (0-48).
+pub const N_FRAMES: usize = 49;
+
+/// Joint groups the angle solver reports a residual for (one per measured segment
+/// below the right foot).
+pub const N_JOINT_GROUPS: usize = 14;
+
+/// Quality bits of [`JointFrame::flags`] and [`LoadFrame::flags`].
+pub mod flags {
+    /// A segment's sensor was missing: its joint angles were held.
+    pub const HELD_SEGMENT: u32 = 1 << 0;
+    /// The filter window holds samples bridged over a sequence gap.
+    pub const GAP_BRIDGED: u32 = 1 << 1;
+    /// The filters restarted recently; values are not yet settled (no alerts).
+    pub const WARMING_UP: u32 = 1 << 2;
+    /// A 3-DOF joint was at gimbal lock (its outer angles are held).
+    pub const GIMBAL_LOCK: u32 = 1 << 3;
+}
+
 /// Where each of the 16 sensors sits; the discriminant is its index in a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u8)]
@@ -175,28 +194,229 @@ impl Default for TruthFrame {
     }
 }
 
+/// Filtered joint state of one subject for one IMU frame. 1 136 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.JointFrame.v1")]
+pub struct JointFrame {
+    /// Sequence number of the IMU frame this output was computed from.
+    pub sequence: u64,
+    /// Sensor time of that IMU frame, ns.
+    pub timestamp_ns: u64,
+    /// Sensor time the values describe (`timestamp_ns - delay_ns`), ns.
+    pub estimate_time_ns: u64,
+    /// The filter's algorithmic delay, ns.
+    pub delay_ns: u64,
+    pub subject_id: u32,
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// Joint angles, rad, model variable order (as [`TruthFrame::q`]).
+    #[serde(with = "BigArray")]
+    pub q: [f64; N_JOINT_VARIABLES],
+    /// rad/s
+    #[serde(with = "BigArray")]
+    pub qd: [f64; N_JOINT_VARIABLES],
+    /// rad/s^2
+    #[serde(with = "BigArray")]
+    pub qdd: [f64; N_JOINT_VARIABLES],
+    /// Rotation the joint model could not follow, per joint group (solver order), rad,
+    /// before filtering.
+    pub residual_rad: [f64; N_JOINT_GROUPS],
+    /// Frame-0 linear acceleration minus gravity, frame 0, m/s^2.
+    pub base_acc_frame0: [f64; 3],
+    /// Frame-0 angular velocity, frame 0, rad/s.
+    pub base_angular_vel_frame0: [f64; 3],
+    /// Frame-0 angular acceleration, frame 0, rad/s^2.
+    pub base_angular_acc_frame0: [f64; 3],
+}
+
+/// Joint loads of one subject for one IMU frame. 3 048 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.LoadFrame.v1")]
+pub struct LoadFrame {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    pub estimate_time_ns: u64,
+    pub delay_ns: u64,
+    pub subject_id: u32,
+    pub flags: u32,
+    /// Mass carried in the hands that was applied, kg.
+    pub hand_load_kg: f64,
+    /// L5/S1 disc compression, N (single-equivalent-muscle model, 5 cm moment arm).
+    pub l5s1_compression_n: f64,
+    /// Named outputs (l5s1_extension, ...), N m, model order, signs as the model file
+    /// documents (extension positive).
+    #[serde(with = "BigArray")]
+    pub named: [f64; N_NAMED_OUTPUTS],
+    /// Joint torques n_i . z_i, N m, variable order.
+    #[serde(with = "BigArray")]
+    pub tau: [f64; N_JOINT_VARIABLES],
+    /// Force on link i from its parent, frame i, N.
+    #[serde(with = "BigArray")]
+    pub force_frame: [[f64; 3]; N_FRAMES],
+    /// Moment on link i from its parent about frame i's origin, frame i, N m.
+    #[serde(with = "BigArray")]
+    pub moment_frame: [[f64; 3]; N_FRAMES],
+}
+
+impl Default for JointFrame {
+    fn default() -> Self {
+        JointFrame {
+            sequence: 0,
+            timestamp_ns: 0,
+            estimate_time_ns: 0,
+            delay_ns: 0,
+            subject_id: 0,
+            flags: 0,
+            q: [0.0; N_JOINT_VARIABLES],
+            qd: [0.0; N_JOINT_VARIABLES],
+            qdd: [0.0; N_JOINT_VARIABLES],
+            residual_rad: [0.0; N_JOINT_GROUPS],
+            base_acc_frame0: [0.0; 3],
+            base_angular_vel_frame0: [0.0; 3],
+            base_angular_acc_frame0: [0.0; 3],
+        }
+    }
+}
+
+impl Default for LoadFrame {
+    fn default() -> Self {
+        LoadFrame {
+            sequence: 0,
+            timestamp_ns: 0,
+            estimate_time_ns: 0,
+            delay_ns: 0,
+            subject_id: 0,
+            flags: 0,
+            hand_load_kg: 0.0,
+            l5s1_compression_n: 0.0,
+            named: [0.0; N_NAMED_OUTPUTS],
+            tau: [0.0; N_JOINT_VARIABLES],
+            force_frame: [[0.0; 3]; N_FRAMES],
+            moment_frame: [[0.0; 3]; N_FRAMES],
+        }
+    }
+}
+
+/// Start or end of an L5/S1 overload alert. 72 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.AlertEvent.v1")]
+pub struct AlertEvent {
+    /// Sequence number of the IMU frame that raised the event.
+    pub sequence: u64,
+    /// Sensor time the quantity first reached the level, ns.
+    pub start_ns: u64,
+    /// Sensor time it first fell below the release level, ns (0 for a start).
+    pub end_ns: u64,
+    pub subject_id: u32,
+    /// 1 start, 2 end.
+    pub phase: u32,
+    /// 0 extension, 1 lateral flexion, 2 twist (N m), 3 compression (N).
+    pub quantity: u32,
+    /// 1 warning, 2 critical.
+    pub severity: u32,
+    /// Level crossed, N or N m.
+    pub level: f64,
+    /// Largest value of the episode so far.
+    pub peak: f64,
+    /// Time integral of the value over the episode so far, N s or N m s.
+    pub impulse: f64,
+    /// `end - start` for an end, s (0 for a start).
+    pub duration_s: f64,
+}
+
+/// Cumulative load of one subject, published once a second. 64 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.CumulativeLoad.v1")]
+pub struct CumulativeLoad {
+    /// Sensor time of the last frame counted, ns.
+    pub timestamp_ns: u64,
+    pub frames: u64,
+    /// Episodes of extension moment above the lift level.
+    pub lifts: u64,
+    pub subject_id: u32,
+    pub reserved: u32,
+    /// Time integral of the positive L5/S1 extension moment, N m s.
+    pub extension_impulse_nms: f64,
+    /// Time with compression at or above the warning level, s.
+    pub seconds_above_warning: f64,
+    pub peak_compression_n: f64,
+    pub peak_extension_nm: f64,
+}
+
+/// The mass a subject carries, from a scale, a station scanner or the simulator.
+/// 24 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.HandLoad.v1")]
+pub struct HandLoad {
+    /// Sensor time from which the load applies, ns (the IMU frames' clock).
+    pub timestamp_ns: u64,
+    pub subject_id: u32,
+    pub reserved: u32,
+    /// Mass held in both hands together, kg (0: none).
+    pub kg: f64,
+}
+
+/// A request to the service. 16 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.Control.v1")]
+pub struct Control {
+    pub timestamp_ns: u64,
+    pub subject_id: u32,
+    /// [`Control::CALIBRATE`]: calibrate again at the next still N-pose.
+    pub command: u32,
+}
+
+impl Control {
+    pub const CALIBRATE: u32 = 1;
+}
+
 /// Topics and their service names: `ergostream/<subject>/<topic>`, each with an event
 /// service `ergostream/<subject>/<topic>/event` that publishers notify after each send.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
     Imu,
     Truth,
+    Joints,
+    Loads,
+    Alerts,
+    Cumulative,
+    HandLoad,
+    Control,
 }
 
 impl Topic {
+    pub const ALL: [Topic; 8] = [
+        Topic::Imu,
+        Topic::Truth,
+        Topic::Joints,
+        Topic::Loads,
+        Topic::Alerts,
+        Topic::Cumulative,
+        Topic::HandLoad,
+        Topic::Control,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Topic::Imu => "imu",
             Topic::Truth => "truth",
+            Topic::Joints => "joints",
+            Topic::Loads => "loads",
+            Topic::Alerts => "alerts",
+            Topic::Cumulative => "cumulative",
+            Topic::HandLoad => "hand_load",
+            Topic::Control => "control",
         }
     }
 
     pub fn parse(s: &str) -> Option<Topic> {
-        match s {
-            "imu" => Some(Topic::Imu),
-            "truth" => Some(Topic::Truth),
-            _ => None,
-        }
+        Topic::ALL.into_iter().find(|t| t.name() == s)
     }
 
     pub fn service_name(self, subject: u32) -> String {
@@ -241,6 +461,21 @@ mod tests {
         assert_eq!(offset_of!(TruthFrame, tau), 968);
         assert_eq!(offset_of!(TruthFrame, named), 1272);
         assert_eq!(size_of::<TruthFrame>(), 1608);
+        assert_eq!(offset_of!(JointFrame, q), 40);
+        assert_eq!(offset_of!(JointFrame, residual_rad), 952);
+        assert_eq!(offset_of!(JointFrame, base_acc_frame0), 1064);
+        assert_eq!(size_of::<JointFrame>(), 1136);
+        assert_eq!(offset_of!(LoadFrame, hand_load_kg), 40);
+        assert_eq!(offset_of!(LoadFrame, named), 56);
+        assert_eq!(offset_of!(LoadFrame, tau), 392);
+        assert_eq!(offset_of!(LoadFrame, force_frame), 696);
+        assert_eq!(offset_of!(LoadFrame, moment_frame), 1872);
+        assert_eq!(size_of::<LoadFrame>(), 3048);
+        assert_eq!(offset_of!(AlertEvent, level), 40);
+        assert_eq!(size_of::<AlertEvent>(), 72);
+        assert_eq!(size_of::<CumulativeLoad>(), 64);
+        assert_eq!(size_of::<HandLoad>(), 24);
+        assert_eq!(size_of::<Control>(), 16);
     }
 
     #[test]

@@ -1,7 +1,404 @@
 //! The per-subject pipeline: IMU frame → calibrated segment orientations → joint
-//! angles → filtered angles, rates and accelerations → Newton–Euler loads → L5/S1
-//! compression → threshold monitor.
+//! angles and rates → filtered angles, rates and accelerations → Newton–Euler loads →
+//! L5/S1 compression → threshold monitor. Everything is allocated in
+//! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing.
 
 pub mod angles;
 pub mod calibrate;
 pub mod filter;
+pub mod loads;
+pub mod monitor;
+
+use ergostream_proto::{flags, ImuFrame, SensorSite};
+use nalgebra::{Matrix3, Vector3};
+
+use crate::dynamics::{rnea, Data, RneaError, State, STANDARD_GRAVITY};
+use crate::model::sensors::{frame_sensors, sensor_placement};
+use crate::model::Model;
+use angles::{AnglePlan, AngleSolver, PlanError};
+use calibrate::{sample_rotation, Calibration, Calibrator, StillnessConfig};
+use filter::{ChannelFilter, FilterError, FilterKind};
+use loads::{L5S1Outputs, MissingOutput};
+use monitor::{Alert, Limits, Monitor, MAX_EVENTS_PER_FRAME};
+
+/// A named way of getting angles, rates and accelerations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterChoice {
+    pub name: &'static str,
+    pub kind: FilterKind,
+    /// Joint rates from the gyroscopes (else by differentiating the filtered angles).
+    pub rates_from_gyro: bool,
+    pub about: &'static str,
+}
+
+/// The filters on offer. The default ([`DEFAULT_FILTER`]) was chosen with
+/// `ergostream evaluate` (README, "Accuracy").
+pub const FILTERS: [FilterChoice; 3] = [
+    FilterChoice {
+        name: "paper",
+        kind: FilterKind::Butterworth {
+            order: 6,
+            cutoff_hz: 2.5,
+        },
+        rates_from_gyro: false,
+        about:
+            "the paper's 6th-order Butterworth at 2.5 Hz on the angles, rates by differences (~256 ms delay)",
+    },
+    FilterChoice {
+        name: "butterworth-fast",
+        kind: FilterKind::Butterworth {
+            order: 2,
+            cutoff_hz: 8.0,
+        },
+        rates_from_gyro: false,
+        about: "2nd-order Butterworth at 8 Hz on the angles, rates by differences (~38 ms delay)",
+    },
+    FilterChoice {
+        name: "sg-gyro",
+        kind: FilterKind::SavitzkyGolay { half_window: 4 },
+        rates_from_gyro: true,
+        about: "9-point Savitzky-Golay on the angles and on gyroscope joint rates (40 ms delay)",
+    },
+];
+
+pub const DEFAULT_FILTER: &str = "sg-gyro";
+
+pub fn filter_choice(name: &str) -> Option<FilterChoice> {
+    FILTERS.iter().copied().find(|f| f.name == name)
+}
+
+/// How the pipeline of one subject runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineConfig {
+    pub filter: FilterChoice,
+    /// Nominal frame rate, Hz.
+    pub rate_hz: f64,
+    pub stillness: StillnessConfig,
+    pub limits: Limits,
+    /// Gaps up to this many frames are bridged by holding the last sample; longer ones
+    /// restart the filters.
+    pub max_bridged_gap: u64,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            filter: filter_choice(DEFAULT_FILTER).expect("default filter exists"),
+            rate_hz: 100.0,
+            stillness: StillnessConfig::default(),
+            limits: Limits::default(),
+            max_bridged_gap: 10,
+        }
+    }
+}
+
+/// Why a pipeline cannot be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error(transparent)]
+    Filter(#[from] FilterError),
+    #[error(transparent)]
+    Output(#[from] MissingOutput),
+    #[error("monitor limits: {0}")]
+    Limits(#[from] monitor::LimitsError),
+    #[error("the model has {0} joint variables; the wire format carries 38")]
+    Variables(usize),
+}
+
+/// What one frame did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Not yet calibrated: waiting for a still N-pose (frames still so far, needed).
+    WaitingForNPose(usize, usize),
+    /// Calibrated from the still window that ended with this frame.
+    Calibrated { heading_rad: f64 },
+    /// Joint states and loads are ready in the pipeline's fields.
+    Output,
+}
+
+/// One subject's pipeline state.
+pub struct SubjectPipeline {
+    pub config: PipelineConfig,
+    calibrator: Calibrator,
+    pub calibration: Option<Calibration>,
+    pub solver: AngleSolver,
+    /// Measured frames and the sensors that can measure them, preferred first.
+    frame_sites: Vec<(usize, [Option<SensorSite>; 2])>,
+    mask: Vec<bool>,
+    world_r: Vec<Matrix3<f64>>,
+    world_omega: Vec<Vector3<f64>>,
+    /// Unfiltered joint angles (rad) and gyroscope joint rates (rad/s).
+    pub q_raw: Vec<f64>,
+    pub qd_raw: Vec<f64>,
+    base_raw: [f64; 6],
+    angle_filter: ChannelFilter,
+    rate_filter: ChannelFilter,
+    base_filter: ChannelFilter,
+    /// Filter outputs (value, rate, acceleration) for the angles and the joint rates.
+    angle_out: [Vec<f64>; 3],
+    rate_out: [Vec<f64>; 3],
+    base_out: [[f64; 6]; 3],
+    /// Right-foot sensor position in frame 0, m.
+    foot_sensor_in_frame0: Vector3<f64>,
+    /// Filtered state and its Newton–Euler results.
+    pub state: State,
+    pub data: Data,
+    l5s1: L5S1Outputs,
+    /// L5/S1 (extension, lateral flexion, twist) N m and compression N of the last output.
+    pub l5s1_moments: [f64; 3],
+    pub compression_n: f64,
+    pub monitor: Monitor,
+    alerts: [Option<Alert>; MAX_EVENTS_PER_FRAME],
+    /// [`flags`] of the last output.
+    pub flags: u32,
+    /// Sensor time the last output describes (frame time minus the filter delay), ns.
+    pub estimate_time_ns: u64,
+    pub delay_ns: u64,
+    last: Option<(u64, u64)>,
+    frames_since_reset: u64,
+    warm_frames: u64,
+    filled_in_window: u64,
+    /// Pending hand-load changes (sensor time ns, kg), applied when the estimate time
+    /// reaches them.
+    load_schedule: [(u64, f64); 8],
+    load_pending: usize,
+}
+
+impl SubjectPipeline {
+    pub fn new(model: &Model, config: PipelineConfig) -> Result<Self, PipelineError> {
+        if model.nv() != ergostream_proto::N_JOINT_VARIABLES {
+            return Err(PipelineError::Variables(model.nv()));
+        }
+        config.limits.validate()?;
+        let sites = frame_sensors(model);
+        let measured: Vec<usize> = sites.iter().map(|(f, _)| *f).collect();
+        let plan = AnglePlan::new(model, &measured)?;
+        let nv = model.nv();
+        let kind = config.filter.kind;
+        let angle_filter = ChannelFilter::new(kind, nv, config.rate_hz)?;
+        let delay_samples = angle_filter.delay_samples();
+        Ok(SubjectPipeline {
+            calibrator: Calibrator::new(model, config.stillness, config.rate_hz),
+            calibration: None,
+            solver: AngleSolver::new(model, plan),
+            frame_sites: sites
+                .iter()
+                .map(|(f, s)| (*f, [s.first().copied(), s.get(1).copied()]))
+                .collect(),
+            mask: vec![false; model.n_frames()],
+            world_r: vec![Matrix3::identity(); model.n_frames()],
+            world_omega: vec![Vector3::zeros(); model.n_frames()],
+            q_raw: vec![0.0; nv],
+            qd_raw: vec![0.0; nv],
+            base_raw: [0.0; 6],
+            angle_filter,
+            rate_filter: ChannelFilter::new(kind, nv, config.rate_hz)?,
+            base_filter: ChannelFilter::new(kind, 6, config.rate_hz)?,
+            angle_out: [vec![0.0; nv], vec![0.0; nv], vec![0.0; nv]],
+            rate_out: [vec![0.0; nv], vec![0.0; nv], vec![0.0; nv]],
+            base_out: [[0.0; 6]; 3],
+            foot_sensor_in_frame0: {
+                let (frame, p) = sensor_placement(model, SensorSite::RightFoot);
+                debug_assert_eq!(frame, 0);
+                p
+            },
+            state: State::new(model),
+            data: Data::new(model),
+            l5s1: L5S1Outputs::find(model)?,
+            l5s1_moments: [0.0; 3],
+            compression_n: 0.0,
+            monitor: Monitor::new(config.limits),
+            alerts: [None; MAX_EVENTS_PER_FRAME],
+            flags: 0,
+            estimate_time_ns: 0,
+            delay_ns: (delay_samples / config.rate_hz * 1e9).round() as u64,
+            last: None,
+            frames_since_reset: 0,
+            warm_frames: (2.0 * delay_samples).ceil() as u64 + 1,
+            filled_in_window: 0,
+            load_schedule: [(0, 0.0); 8],
+            load_pending: 0,
+            config,
+        })
+    }
+
+    /// Calibrate again at the next still N-pose (the current calibration stays in use
+    /// until then).
+    pub fn request_calibration(&mut self) {
+        self.calibrator.request();
+    }
+
+    /// Sets the carried hand load (kg) from sensor time `t_ns` on.
+    pub fn set_hand_load(&mut self, t_ns: u64, kg: f64) {
+        if self.load_pending == self.load_schedule.len() {
+            // Full: apply the oldest at once.
+            self.state.hand_load_kg = self.load_schedule[0].1;
+            self.load_schedule.copy_within(1.., 0);
+            self.load_pending -= 1;
+        }
+        self.load_schedule[self.load_pending] = (t_ns, kg);
+        self.load_pending += 1;
+    }
+
+    /// Alert events raised by the last output.
+    pub fn alerts(&self) -> impl Iterator<Item = &Alert> {
+        self.alerts.iter().flatten()
+    }
+
+    /// The stream's source went away: the next frame starts afresh (filters restart,
+    /// calibration is kept).
+    pub fn source_reset(&mut self) {
+        self.last = None;
+    }
+
+    fn restart_filters(&mut self) {
+        self.angle_filter.reset();
+        self.rate_filter.reset();
+        self.base_filter.reset();
+        self.frames_since_reset = 0;
+        self.filled_in_window = 0;
+        self.monitor.reset_episodes();
+    }
+
+    /// Processes one checked frame (see `ingest`).
+    pub fn process(&mut self, model: &Model, frame: &ImuFrame) -> Result<Outcome, RneaError> {
+        self.alerts = [None; MAX_EVENTS_PER_FRAME];
+        if let Some(c) = self.calibrator.push(frame) {
+            let heading_rad = c.heading_rad;
+            self.calibration = Some(c);
+            self.q_raw.iter_mut().for_each(|v| *v = 0.0);
+            self.qd_raw.iter_mut().for_each(|v| *v = 0.0);
+            self.last = None;
+            return Ok(Outcome::Calibrated { heading_rad });
+        }
+        if self.calibration.is_none() {
+            let (n, need) = self.calibrator.progress();
+            return Ok(Outcome::WaitingForNPose(n, need));
+        }
+        let mut flags = 0;
+        // Sequence gaps: bridge short ones by holding the last sample.
+        match self.last {
+            None => self.restart_filters(),
+            Some((seq, _)) => {
+                let gap = frame.sequence.saturating_sub(seq + 1);
+                if gap > self.config.max_bridged_gap {
+                    self.restart_filters();
+                } else {
+                    for _ in 0..gap {
+                        self.push_filters();
+                        self.filled_in_window = self.warm_frames;
+                    }
+                }
+            }
+        }
+        self.last = Some((frame.sequence, frame.timestamp_ns));
+        // Segment orientations and angular velocities in the (calibrated) world.
+        let Some(cal) = &self.calibration else {
+            return Ok(Outcome::WaitingForNPose(0, 0));
+        };
+        for (f, sites) in &self.frame_sites {
+            let site = sites
+                .iter()
+                .flatten()
+                .find(|s| frame.valid_mask & (1 << (**s as usize)) != 0);
+            self.mask[*f] = site.is_some();
+            if let Some(&s) = site {
+                let i = s as usize;
+                let sample = &frame.samples[i];
+                let r = sample_rotation(&sample.orientation_wxyz);
+                self.world_r[*f] = r * cal.mount[i].transpose();
+                self.world_omega[*f] =
+                    r * (Vector3::from(sample.gyro_sensor.map(f64::from)) - cal.gyro_bias[i]);
+            } else {
+                flags |= flags::HELD_SEGMENT;
+            }
+        }
+        // Frame 0 unmeasured: keep its last orientation and motion.
+        self.mask[0] = true;
+        self.solver.solve(&self.world_r, &self.mask, &mut self.q_raw);
+        if self.config.filter.rates_from_gyro {
+            self.solver
+                .solve_rates(&self.world_omega, &self.mask, &mut self.qd_raw);
+        }
+        if self.solver.gimbal_locked.iter().any(|&l| l) {
+            flags |= flags::GIMBAL_LOCK;
+        }
+        if frame.valid_mask & (1 << SensorSite::RightFoot as usize) != 0 {
+            let r0 = self.world_r[0];
+            let free = Vector3::from(
+                frame.samples[SensorSite::RightFoot as usize]
+                    .free_acc_world
+                    .map(f64::from),
+            );
+            let a = r0.transpose() * (free + Vector3::new(0.0, 0.0, STANDARD_GRAVITY));
+            let w = r0.transpose() * self.world_omega[0];
+            self.base_raw = [a.x, a.y, a.z, w.x, w.y, w.z];
+        }
+        self.push_filters();
+        self.frames_since_reset += 1;
+        self.filled_in_window = self.filled_in_window.saturating_sub(1);
+        if self.frames_since_reset < self.warm_frames {
+            flags |= flags::WARMING_UP;
+        }
+        if self.filled_in_window > 0 {
+            flags |= flags::GAP_BRIDGED;
+        }
+        // The filtered state.
+        let [v, r, a] = &self.angle_out;
+        self.state.q.copy_from_slice(v);
+        if self.config.filter.rates_from_gyro {
+            // The rate filter ran on the gyroscope rates: its value is q', its rate q''.
+            let [rv, rr, _] = &self.rate_out;
+            self.state.qd.copy_from_slice(rv);
+            self.state.qdd.copy_from_slice(rr);
+        } else {
+            self.state.qd.copy_from_slice(r);
+            self.state.qdd.copy_from_slice(a);
+        }
+        let [bv, br, _] = &self.base_out;
+        let w = Vector3::new(bv[3], bv[4], bv[5]);
+        let wd = Vector3::new(br[3], br[4], br[5]);
+        let p = self.foot_sensor_in_frame0;
+        // The sensor point's acceleration, moved to the frame-0 origin.
+        let acc = Vector3::new(bv[0], bv[1], bv[2]) - wd.cross(&p) - w.cross(&w.cross(&p));
+        self.state.base.linear_acc_in_frame0 = acc;
+        self.state.base.angular_vel_in_frame0 = w;
+        self.state.base.angular_acc_in_frame0 = wd;
+        self.estimate_time_ns = frame.timestamp_ns.saturating_sub(self.delay_ns);
+        while self.load_pending > 0 && self.load_schedule[0].0 <= self.estimate_time_ns {
+            self.state.hand_load_kg = self.load_schedule[0].1;
+            self.load_schedule.copy_within(1.., 0);
+            self.load_pending -= 1;
+        }
+        rnea(model, &mut self.data, &self.state)?;
+        self.l5s1_moments = self.l5s1.moments(&self.data);
+        self.compression_n = self.l5s1.compression(&self.data);
+        self.flags = flags;
+        if flags & flags::WARMING_UP == 0 {
+            let [e, l, t] = self.l5s1_moments;
+            let mut n = 0;
+            for alert in self.monitor.push(
+                self.estimate_time_ns,
+                frame.sequence,
+                [e, l, t, self.compression_n],
+            ) {
+                self.alerts[n] = Some(*alert);
+                n += 1;
+            }
+        }
+        Ok(Outcome::Output)
+    }
+
+    fn push_filters(&mut self) {
+        let [v, r, a] = &mut self.angle_out;
+        self.angle_filter.push(&self.q_raw, v, r, a);
+        if self.config.filter.rates_from_gyro {
+            let [v, r, a] = &mut self.rate_out;
+            self.rate_filter.push(&self.qd_raw, v, r, a);
+        }
+        let [bv, br, ba] = &mut self.base_out;
+        self.base_filter.push(&self.base_raw, bv, br, ba);
+    }
+}

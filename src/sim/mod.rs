@@ -19,8 +19,8 @@ pub struct Keyframe {
 pub struct Movement {
     pub name: &'static str,
     pub keyframes: Vec<Keyframe>,
-    /// (lift-off s, set-down s, kg)
-    pub load: Option<(f64, f64, f64)>,
+    /// Loads carried: (lift-off s, set-down s, kg), in time order.
+    pub loads: Vec<(f64, f64, f64)>,
 }
 
 impl Movement {
@@ -61,9 +61,14 @@ impl Movement {
             state.qd[idx] = (q1 - q0) * ds;
             state.qdd[idx] = (q1 - q0) * dds;
         }
-        state.hand_load_kg = match self.load {
-            Some((on, off, kg)) if t >= on && t < off => kg,
-            _ => 0.0,
-        };
+        state.hand_load_kg = self.load_at(t);
+    }
+
+    /// Mass carried at time `t` (s), kg.
+    pub fn load_at(&self, t: f64) -> f64 {
+        self.loads
+            .iter()
+            .find(|(on, off, _)| t >= *on && t < *off)
+            .map_or(0.0, |l| l.2)
     }
 }

@@ -111,9 +111,17 @@ pub fn task(name: &str) -> Option<Movement> {
             place.keyframe(3.6),
             stand.keyframe(4.5),
         ],
-        load: Some((1.5, 3.4, 10.0)),
+        loads: vec![(1.5, 3.4, 10.0)],
     })
 }
+
+/// The four lifting tasks of the paper's table 7, in its order.
+pub const PAPER_TASKS: [&str; 4] = [
+    "squat-symmetric-close",
+    "stoop-symmetric-far",
+    "squat-asymmetric-close",
+    "stoop-asymmetric-close",
+];
 
 /// Every movement `simulate` offers.
 pub const ALL_TASKS: &[&str] = &[
@@ -121,6 +129,7 @@ pub const ALL_TASKS: &[&str] = &[
     "stoop-symmetric-far",
     "squat-asymmetric-close",
     "stoop-asymmetric-close",
+    "paper-tasks",
     "stand",
     "random",
 ];
@@ -135,9 +144,31 @@ pub fn movement(name: &str, seed: u64, lead_in_s: f64) -> Option<Movement> {
                 Posture::default().keyframe(0.0),
                 Posture::default().keyframe(10.0),
             ],
-            load: None,
+            loads: Vec::new(),
         },
         "random" => random_movement(seed),
+        "paper-tasks" => {
+            // The four tasks of the paper's table 7 one after another, each from a still
+            // N-pose.
+            let mut all = Movement {
+                name: "paper-tasks",
+                keyframes: Vec::new(),
+                loads: Vec::new(),
+            };
+            for t in PAPER_TASKS {
+                let m = movement(t, seed, lead_in_s)?;
+                let offset = all.duration_s();
+                let skip = usize::from(!all.keyframes.is_empty());
+                all.keyframes
+                    .extend(m.keyframes.into_iter().skip(skip).map(|mut k| {
+                        k.time_s += offset;
+                        k
+                    }));
+                all.loads
+                    .extend(m.loads.iter().map(|l| (l.0 + offset, l.1 + offset, l.2)));
+            }
+            return Some(all);
+        }
         "squat-asymmetric-close" | "stoop-asymmetric-close" => {
             let mut m = task(if name.starts_with("squat") {
                 "squat-symmetric-close"
@@ -164,7 +195,7 @@ pub fn movement(name: &str, seed: u64, lead_in_s: f64) -> Option<Movement> {
             k.time_s += lead_in_s;
         }
         m.keyframes.insert(0, Posture::default().keyframe(0.0));
-        if let Some(load) = &mut m.load {
+        for load in &mut m.loads {
             load.0 += lead_in_s;
             load.1 += lead_in_s;
         }
@@ -204,6 +235,6 @@ fn random_movement(seed: u64) -> Movement {
     Movement {
         name: "random",
         keyframes,
-        load: None,
+        loads: Vec::new(),
     }
 }

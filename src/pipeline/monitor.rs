@@ -1,0 +1,351 @@
+//! L5/S1 threshold monitor: warning and critical levels per quantity, with hysteresis
+//! and a minimum duration, and a cumulative load per subject.
+//!
+//! An alert at level `L` starts once the quantity has stayed at or above `L` for
+//! `min_duration_s`; its start time is the first sample of that run. It ends once the
+//! quantity has stayed below `L (1 - hysteresis)` for `min_duration_s`; its end time
+//! is the first sample of that run. Lateral flexion and twist are judged by magnitude
+//! (either side), extension and compression by their signed value.
+
+use serde::{Deserialize, Serialize};
+
+/// The monitored quantities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u32)]
+pub enum Quantity {
+    /// L5/S1 extension moment, N m.
+    Extension = 0,
+    /// L5/S1 lateral flexion moment, N m (magnitude).
+    LateralFlexion = 1,
+    /// L5/S1 twist moment, N m (magnitude).
+    Twist = 2,
+    /// L5/S1 disc compression, N.
+    Compression = 3,
+}
+
+impl Quantity {
+    pub const ALL: [Quantity; 4] = [
+        Quantity::Extension,
+        Quantity::LateralFlexion,
+        Quantity::Twist,
+        Quantity::Compression,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantity::Extension => "extension",
+            Quantity::LateralFlexion => "lateral_flexion",
+            Quantity::Twist => "twist",
+            Quantity::Compression => "compression",
+        }
+    }
+
+    pub fn unit(self) -> &'static str {
+        match self {
+            Quantity::Compression => "N",
+            _ => "N m",
+        }
+    }
+}
+
+/// Warning and critical levels of one quantity (either may be absent).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Levels {
+    pub warning: Option<f64>,
+    pub critical: Option<f64>,
+}
+
+/// Limits of one subject. Defaults: NIOSH's action limit (3400 N) and maximum
+/// permissible limit (6400 N) for compression (NIOSH Work Practices Guide for Manual
+/// Lifting, 1981); no moment limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Limits {
+    pub extension_nm: Levels,
+    pub lateral_flexion_nm: Levels,
+    pub twist_nm: Levels,
+    pub compression_n: Levels,
+    /// Fraction of a level the quantity must fall below to end an alert.
+    pub hysteresis: f64,
+    /// s
+    pub min_duration_s: f64,
+    /// An extension moment above this counts a lift (N m); it must fall below half of
+    /// it before the next lift counts.
+    pub lift_extension_nm: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            extension_nm: Levels::default(),
+            lateral_flexion_nm: Levels::default(),
+            twist_nm: Levels::default(),
+            compression_n: Levels {
+                warning: Some(3400.0),
+                critical: Some(6400.0),
+            },
+            hysteresis: 0.05,
+            min_duration_s: 0.03,
+            lift_extension_nm: 60.0,
+        }
+    }
+}
+
+/// Why limits are unusable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LimitsError {
+    #[error("{field}: {message}")]
+    Invalid { field: String, message: String },
+}
+
+impl Limits {
+    pub fn levels(&self, q: Quantity) -> Levels {
+        match q {
+            Quantity::Extension => self.extension_nm,
+            Quantity::LateralFlexion => self.lateral_flexion_nm,
+            Quantity::Twist => self.twist_nm,
+            Quantity::Compression => self.compression_n,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), LimitsError> {
+        let bad = |field: &str, message: &str| {
+            Err(LimitsError::Invalid {
+                field: field.into(),
+                message: message.into(),
+            })
+        };
+        for q in Quantity::ALL {
+            let l = self.levels(q);
+            for (name, v) in [("warning", l.warning), ("critical", l.critical)] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v > 0.0) {
+                        return bad(&format!("{}.{name}", q.name()), "must be a positive number");
+                    }
+                }
+            }
+            if let (Some(w), Some(c)) = (l.warning, l.critical) {
+                if c < w {
+                    return bad(
+                        &format!("{}.critical", q.name()),
+                        "must not be below the warning level",
+                    );
+                }
+            }
+        }
+        if !(0.0..1.0).contains(&self.hysteresis) {
+            return bad("hysteresis", "must lie in [0, 1)");
+        }
+        if !(self.min_duration_s >= 0.0 && self.min_duration_s.is_finite()) {
+            return bad("min_duration_s", "must be a non-negative number of seconds");
+        }
+        if !(self.lift_extension_nm > 0.0 && self.lift_extension_nm.is_finite()) {
+            return bad("lift_extension_nm", "must be a positive number");
+        }
+        Ok(())
+    }
+}
+
+/// Alert severity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u32)]
+pub enum Severity {
+    Warning = 1,
+    Critical = 2,
+}
+
+/// What an alert event reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Start,
+    End,
+}
+
+/// One alert event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Alert {
+    pub phase: Phase,
+    pub quantity: Quantity,
+    pub severity: Severity,
+    /// The level crossed (N or N m).
+    pub level: f64,
+    /// Time the quantity first reached the level, ns (the time the estimate refers to).
+    pub start_ns: u64,
+    /// Time the quantity first fell below the release level, ns (End only).
+    pub end_ns: u64,
+    /// Largest value so far.
+    pub peak: f64,
+    /// Time integral of the value since start, N s or N m s.
+    pub impulse: f64,
+    /// Sequence number of the frame that raised this event.
+    pub sequence: u64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Detector {
+    active: bool,
+    /// Start of the current run above (inactive) or below (active) the threshold.
+    run_start_ns: Option<u64>,
+    /// Time integral and peak of the current run (inactive) / episode (active).
+    impulse: f64,
+    peak: f64,
+    start_ns: u64,
+}
+
+/// Running totals of one subject.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Cumulative {
+    /// Time integral of the positive extension moment, N m s.
+    pub extension_impulse_nms: f64,
+    /// Lifts counted (see [`Limits::lift_extension_nm`]).
+    pub lifts: u64,
+    /// Time with compression at or above the warning level, s.
+    pub seconds_above_warning: f64,
+    pub peak_compression_n: f64,
+    pub peak_extension_nm: f64,
+    /// Frames monitored.
+    pub frames: u64,
+}
+
+/// Most events one frame can produce (one per quantity and severity).
+pub const MAX_EVENTS_PER_FRAME: usize = 8;
+
+/// The monitor of one subject; fixed-size state, nothing allocated per frame.
+#[derive(Debug, Clone)]
+pub struct Monitor {
+    pub limits: Limits,
+    detectors: [[Detector; 2]; 4],
+    in_lift: bool,
+    pub cumulative: Cumulative,
+    last_ns: Option<u64>,
+    events: [Option<Alert>; MAX_EVENTS_PER_FRAME],
+}
+
+impl Monitor {
+    pub fn new(limits: Limits) -> Self {
+        Monitor {
+            limits,
+            detectors: [[Detector::default(); 2]; 4],
+            in_lift: false,
+            cumulative: Cumulative::default(),
+            last_ns: None,
+            events: [None; MAX_EVENTS_PER_FRAME],
+        }
+    }
+
+    /// Forgets running episodes (after a gap in the stream), keeping the totals.
+    pub fn reset_episodes(&mut self) {
+        self.detectors = [[Detector::default(); 2]; 4];
+        self.last_ns = None;
+    }
+
+    /// Judges one sample of `[extension, lateral flexion, twist, compression]` at time
+    /// `t_ns`; returns the alert events it raised.
+    pub fn push(&mut self, t_ns: u64, sequence: u64, values: [f64; 4]) -> impl Iterator<Item = &Alert> {
+        let dt = self.last_ns.map_or(0.0, |l| t_ns.saturating_sub(l) as f64 * 1e-9);
+        self.last_ns = Some(t_ns);
+        self.events = [None; MAX_EVENTS_PER_FRAME];
+        let mut n_events = 0;
+        let min_ns = (self.limits.min_duration_s * 1e9) as u64;
+        let c = &mut self.cumulative;
+        c.frames += 1;
+        c.extension_impulse_nms += values[0].max(0.0) * dt;
+        c.peak_extension_nm = c.peak_extension_nm.max(values[0]);
+        c.peak_compression_n = c.peak_compression_n.max(values[3]);
+        if let Some(w) = self.limits.compression_n.warning {
+            if values[3] >= w {
+                c.seconds_above_warning += dt;
+            }
+        }
+        if !self.in_lift && values[0] >= self.limits.lift_extension_nm {
+            self.in_lift = true;
+            c.lifts += 1;
+        } else if self.in_lift && values[0] < 0.5 * self.limits.lift_extension_nm {
+            self.in_lift = false;
+        }
+        for (qi, q) in Quantity::ALL.iter().enumerate() {
+            let v = match q {
+                Quantity::LateralFlexion | Quantity::Twist => values[qi].abs(),
+                _ => values[qi],
+            };
+            let levels = self.limits.levels(*q);
+            for (si, (severity, level)) in [
+                (Severity::Warning, levels.warning),
+                (Severity::Critical, levels.critical),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let Some(level) = level else { continue };
+                let d = &mut self.detectors[qi][si];
+                let event = |phase, d: &Detector| Alert {
+                    phase,
+                    quantity: *q,
+                    severity,
+                    level,
+                    start_ns: d.start_ns,
+                    end_ns: if phase == Phase::End {
+                        d.run_start_ns.unwrap_or(t_ns)
+                    } else {
+                        0
+                    },
+                    peak: d.peak,
+                    impulse: d.impulse,
+                    sequence,
+                };
+                if !d.active {
+                    if v >= level {
+                        if d.run_start_ns.is_none() {
+                            d.run_start_ns = Some(t_ns);
+                            d.impulse = 0.0;
+                            d.peak = v;
+                        } else {
+                            d.impulse += v * dt;
+                        }
+                        d.peak = d.peak.max(v);
+                        let start = d.run_start_ns.unwrap_or(t_ns);
+                        if t_ns - start >= min_ns {
+                            d.active = true;
+                            d.start_ns = start;
+                            d.run_start_ns = None;
+                            if n_events < MAX_EVENTS_PER_FRAME {
+                                self.events[n_events] = Some(event(Phase::Start, d));
+                                n_events += 1;
+                            }
+                        }
+                    } else {
+                        d.run_start_ns = None;
+                    }
+                } else {
+                    d.impulse += v * dt;
+                    d.peak = d.peak.max(v);
+                    if v < level * (1.0 - self.limits.hysteresis) {
+                        let start = *d.run_start_ns.get_or_insert(t_ns);
+                        if t_ns - start >= min_ns {
+                            if n_events < MAX_EVENTS_PER_FRAME {
+                                self.events[n_events] = Some(event(Phase::End, d));
+                                n_events += 1;
+                            }
+                            *d = Detector::default();
+                        }
+                    } else {
+                        d.run_start_ns = None;
+                    }
+                }
+            }
+        }
+        self.events.iter().flatten()
+    }
+
+    /// Alerts currently active: (quantity, severity).
+    pub fn active(&self) -> impl Iterator<Item = (Quantity, Severity)> + '_ {
+        Quantity::ALL.iter().enumerate().flat_map(move |(qi, q)| {
+            [Severity::Warning, Severity::Critical]
+                .into_iter()
+                .enumerate()
+                .filter(move |(si, _)| self.detectors[qi][*si].active)
+                .map(move |(_, s)| (*q, s))
+        })
+    }
+}
