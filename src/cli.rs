@@ -40,6 +40,8 @@ pub enum Command {
     /// The service: calibration, joint angles, filtering, Newton-Euler loads and L5/S1
     /// alerts for each subject, live over iceoryx2.
     Run(crate::service::RunArgs),
+    /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
+    Evaluate(crate::evaluate::EvaluateArgs),
 }
 
 /// Where processes meet over iceoryx2.
@@ -192,6 +194,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(args) => crate::simulate::run(&args),
         Command::Subscribe(args) => crate::subscribe::run(&args),
         Command::Run(args) => crate::service::run(&args),
+        Command::Evaluate(args) => crate::evaluate::run(&args),
     }
 }
 

@@ -10,6 +10,7 @@ pub mod cli;
 pub mod clock;
 pub mod demo;
 pub mod dynamics;
+pub mod evaluate;
 pub mod ingest;
 pub mod ipc;
 pub mod model;

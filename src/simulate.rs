@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use ergostream_proto::{ImuFrame, Topic, TruthFrame, N_JOINT_VARIABLES, N_NAMED_OUTPUTS};
+use ergostream_proto::{HandLoad, ImuFrame, Topic, TruthFrame, N_JOINT_VARIABLES, N_NAMED_OUTPUTS};
 use iceoryx2::node::NodeWaitFailure;
 use rand::{Rng, SeedableRng};
 
@@ -159,6 +159,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         publishers.push((
             StreamPublisher::<ImuFrame>::new(&node, Topic::Imu, w.id)?,
             StreamPublisher::<TruthFrame>::new(&node, Topic::Truth, w.id)?,
+            StreamPublisher::<HandLoad>::new(&node, Topic::HandLoad, w.id)?,
         ));
     }
     let movement = &session.movement;
@@ -189,6 +190,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     let mut k: u64 = 0;
     // Frames that started more than one period after their deadline.
     let mut late: u64 = 0;
+    let mut last_load = vec![0.0; publishers.len()];
     while k < last {
         let t = k as f64 * period_s;
         if !args.fast {
@@ -207,8 +209,18 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         let started = Instant::now();
         // Sensor time: the host's monotonic clock at this frame's deadline.
         let t_ns = clock0 + (t / args.speed * 1e9) as u64;
-        for (i, (imu, truth_pub)) in publishers.iter().enumerate() {
+        for (i, (imu, truth_pub, load_pub)) in publishers.iter().enumerate() {
             let (frame, truth) = session.step(i, k, t_ns)?;
+            // The true load, as a scale would report it, whenever it changes.
+            if k == 0 || truth.hand_load_kg != last_load[i] {
+                last_load[i] = truth.hand_load_kg;
+                load_pub.send(&HandLoad {
+                    timestamp_ns: t_ns,
+                    subject_id: truth.subject_id,
+                    reserved: 0,
+                    kg: truth.hand_load_kg,
+                })?;
+            }
             if let Some(mut frame) = frame {
                 if args.stamp_at_send {
                     frame.timestamp_ns = monotonic_ns();

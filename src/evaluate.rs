@@ -1,0 +1,343 @@
+//! `ergostream evaluate`: the simulator and the pipeline in one process, frame by
+//! frame, against the simulator's ground truth.
+//!
+//! Filtered outputs describe the instant `delay` before their frame; they are compared
+//! with the truth of the frame `round(delay / period)` earlier. Raw (unfiltered) joint
+//! angles are compared with the truth of their own frame. Alert onset is the sensor
+//! time of the frame that raised the alert minus the time the true value first reached
+//! the level.
+
+use anyhow::{bail, Result};
+use clap::Args;
+use ergostream_proto::N_JOINT_VARIABLES;
+use serde::Serialize;
+
+use crate::cli::BodyArgs;
+use crate::dynamics::{rnea, Data, State};
+use crate::ingest::FrameCheck;
+use crate::pipeline::loads::L5S1Outputs;
+use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
+use crate::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline, DEFAULT_FILTER, FILTERS};
+use crate::simulate::{NoiseArg, Session, SimulateArgs};
+
+#[derive(Debug, Clone, Args)]
+pub struct EvaluateArgs {
+    /// Movement (see `simulate --task`).
+    #[arg(long, default_value = "squat-symmetric-close")]
+    pub task: String,
+    #[arg(long, value_enum, default_value = "typical")]
+    pub noise: NoiseArg,
+    /// paper, butterworth-fast or sg-gyro.
+    #[arg(long, default_value = DEFAULT_FILTER)]
+    pub filter: String,
+    /// Repetitions of the task.
+    #[arg(long, default_value_t = 1)]
+    pub repetitions: u32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Mass carried in the lifting tasks, kg.
+    #[arg(long, default_value_t = 10.0)]
+    pub load_kg: f64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub body: BodyArgs,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AxisError {
+    pub name: String,
+    pub rmse: f64,
+    pub peak_error: f64,
+    pub true_peak: f64,
+    pub estimated_peak: f64,
+    /// Most negative values (for lateral flexion and twist, the other side).
+    pub true_min: f64,
+    pub estimated_min: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub task: String,
+    pub filter: String,
+    pub noise: String,
+    pub frames: u64,
+    pub filter_delay_ms: f64,
+    /// Largest |raw angle - truth| over all joints and frames, rad.
+    pub raw_angle_max_error_rad: f64,
+    /// Filtered angle RMSE per named joint, rad.
+    pub joint_angle_rmse_rad: Vec<(String, f64)>,
+    pub l5s1: Vec<AxisError>,
+    /// Extension RMSE as a fraction of the true peak extension.
+    pub extension_rmse_fraction: f64,
+    pub alerts_true: usize,
+    pub alerts_raised: usize,
+    /// Onset delay of each true alert that was raised, ms.
+    pub alert_onset_ms: Vec<f64>,
+    pub calibration_heading_error_deg: f64,
+}
+
+struct Series {
+    sq: f64,
+    n: f64,
+    peak_err: f64,
+    true_max: f64,
+    est_max: f64,
+    true_min: f64,
+    est_min: f64,
+}
+
+impl Series {
+    fn new() -> Self {
+        Series {
+            sq: 0.0,
+            n: 0.0,
+            peak_err: 0.0,
+            true_max: f64::MIN,
+            est_max: f64::MIN,
+            true_min: f64::MAX,
+            est_min: f64::MAX,
+        }
+    }
+    fn add(&mut self, est: f64, truth: f64) {
+        let e = est - truth;
+        self.sq += e * e;
+        self.n += 1.0;
+        self.peak_err = self.peak_err.max(e.abs());
+        self.true_max = self.true_max.max(truth);
+        self.est_max = self.est_max.max(est);
+        self.true_min = self.true_min.min(truth);
+        self.est_min = self.est_min.min(est);
+    }
+    fn rmse(&self) -> f64 {
+        (self.sq / self.n.max(1.0)).sqrt()
+    }
+}
+
+pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
+    let Some(filter) = filter_choice(&args.filter) else {
+        let names: Vec<&str> = FILTERS.iter().map(|f| f.name).collect();
+        bail!("unknown filter `{}` (known: {})", args.filter, names.join(", "));
+    };
+    let sim_args = SimulateArgs {
+        task: args.task.clone(),
+        subjects: 1,
+        first_subject: 1,
+        count: None,
+        duration: None,
+        speed: 1.0,
+        fast: true,
+        noise: args.noise,
+        seed: args.seed,
+        lead_in: 2.0,
+        rate_hz: 100.0,
+        stamp_at_send: false,
+        ipc: crate::cli::IpcArgs {
+            prefix: None,
+            iceoryx2_config: None,
+        },
+        body: args.body.clone(),
+    };
+    let mut session = Session::new(&sim_args)?;
+    for l in &mut session.movement.loads {
+        l.2 = args.load_kg;
+    }
+    let model = session.model.clone();
+    let config = PipelineConfig {
+        filter,
+        ..PipelineConfig::default()
+    };
+    let mut pipeline = SubjectPipeline::new(&model, config)?;
+    let l5s1 = L5S1Outputs::find(&model)?;
+    let delay_frames = (pipeline.delay_ns as f64 * 1e-9 * 100.0).round() as usize;
+    let frames = (session.movement.duration_s() * 100.0).round() as u64 * u64::from(args.repetitions.max(1));
+    // Truth history: q and L5/S1 values per frame.
+    let mut truth_q: Vec<[f64; N_JOINT_VARIABLES]> = Vec::with_capacity(frames as usize);
+    let mut truth_l5s1: Vec<[f64; 4]> = Vec::with_capacity(frames as usize);
+    let mut truth_state = State::new(&model);
+    let mut truth_data = Data::new(&model);
+    let mut truth_monitor = Monitor::new(Limits {
+        min_duration_s: 0.0,
+        hysteresis: 0.0,
+        ..config.limits
+    });
+    let mut true_onsets: Vec<(u64, Quantity, u32)> = Vec::new();
+    let mut raised: Vec<(u64, Quantity, u32)> = Vec::new();
+    let mut check = FrameCheck::default();
+    let mut raw_max = 0.0f64;
+    let mut joint_series: Vec<Series> = model.joints.iter().map(|_| Series::new()).collect();
+    let mut axes: Vec<Series> = (0..4).map(|_| Series::new()).collect();
+    let mut heading_error = f64::NAN;
+    let true_heading = {
+        let w = session.workers[0].suit.world_from_frame0;
+        let fwd = w * nalgebra::Vector3::z();
+        fwd.y.atan2(fwd.x)
+    };
+    let period_ns = 10_000_000u64;
+    let mut fed_load = 0.0;
+    for k in 0..frames {
+        let t_ns = 1_000_000_000 + k * period_ns;
+        let (frame, truth) = session.step(0, k, t_ns)?;
+        let truth = *truth;
+        truth_state.q.copy_from_slice(&truth.q);
+        truth_state.qd.copy_from_slice(&truth.qd);
+        truth_state.qdd.copy_from_slice(&truth.qdd);
+        truth_state.base.linear_acc_in_frame0 = truth.base_acc_frame0.into();
+        truth_state.hand_load_kg = truth.hand_load_kg;
+        rnea(&model, &mut truth_data, &truth_state)?;
+        let m = l5s1.moments(&truth_data);
+        let tv = [m[0], m[1], m[2], l5s1.compression(&truth_data)];
+        truth_q.push(truth.q);
+        truth_l5s1.push(tv);
+        for a in truth_monitor.push(truth.timestamp_ns, k, tv) {
+            if a.phase == Phase::Start {
+                true_onsets.push((a.start_ns, a.quantity, a.severity as u32));
+            }
+        }
+        // The true load reaches the pipeline as a scale would report it: on change.
+        if truth.hand_load_kg != fed_load {
+            fed_load = truth.hand_load_kg;
+            pipeline.set_hand_load(t_ns, fed_load);
+        }
+        let Some(frame) = frame else { continue };
+        if check.check(&frame).is_err() {
+            continue;
+        }
+        match pipeline.process(&model, &frame)? {
+            Outcome::Calibrated { heading_rad } => {
+                heading_error = (heading_rad - true_heading)
+                    .sin()
+                    .atan2((heading_rad - true_heading).cos())
+                    .to_degrees();
+            }
+            Outcome::WaitingForNPose(..) => {}
+            Outcome::Output => {
+                for (a, b) in pipeline.q_raw.iter().zip(&truth.q) {
+                    raw_max = raw_max.max((a - b).abs());
+                }
+                if pipeline.flags & ergostream_proto::flags::WARMING_UP != 0 || (k as usize) < delay_frames {
+                    continue;
+                }
+                let j = k as usize - delay_frames;
+                for (s, joint) in joint_series.iter_mut().zip(&model.joints) {
+                    for &f in &joint.frames {
+                        if let Some(v) = model.q_index_of_frame(f) {
+                            s.add(pipeline.state.q[v], truth_q[j][v]);
+                        }
+                    }
+                }
+                let est = [
+                    pipeline.l5s1_moments[0],
+                    pipeline.l5s1_moments[1],
+                    pipeline.l5s1_moments[2],
+                    pipeline.compression_n,
+                ];
+                for (s, (e, t)) in axes.iter_mut().zip(est.iter().zip(&truth_l5s1[j])) {
+                    s.add(*e, *t);
+                }
+                for a in pipeline.alerts() {
+                    if a.phase == Phase::Start {
+                        raised.push((frame.timestamp_ns, a.quantity, a.severity as u32));
+                    }
+                }
+            }
+        }
+    }
+    // Match each true onset with the first raised alert of its kind after it.
+    let mut onset_ms = Vec::new();
+    let mut used = vec![false; raised.len()];
+    for (t, q, s) in &true_onsets {
+        if let Some((i, r)) = raised
+            .iter()
+            .enumerate()
+            .find(|(i, r)| !used[*i] && r.1 == *q && r.2 == *s && r.0 + 200_000_000 >= *t)
+        {
+            used[i] = true;
+            onset_ms.push((r.0 as f64 - *t as f64) * 1e-6);
+        }
+    }
+    let names = ["extension", "lateral_flexion", "twist", "compression"];
+    let l5 = axes
+        .iter()
+        .zip(names)
+        .map(|(s, n)| AxisError {
+            name: n.into(),
+            rmse: s.rmse(),
+            peak_error: s.peak_err,
+            true_peak: s.true_max,
+            estimated_peak: s.est_max,
+            true_min: s.true_min,
+            estimated_min: s.est_min,
+        })
+        .collect::<Vec<_>>();
+    Ok(Report {
+        task: args.task.clone(),
+        filter: filter.name.into(),
+        noise: format!("{:?}", args.noise).to_lowercase(),
+        frames,
+        filter_delay_ms: pipeline.delay_ns as f64 * 1e-6,
+        raw_angle_max_error_rad: raw_max,
+        joint_angle_rmse_rad: model
+            .joints
+            .iter()
+            .zip(&joint_series)
+            .map(|(j, s)| (j.name.clone(), s.rmse()))
+            .collect(),
+        extension_rmse_fraction: l5[0].rmse / l5[0].true_peak.abs().max(1e-9),
+        l5s1: l5,
+        alerts_true: true_onsets.len(),
+        alerts_raised: raised.len(),
+        alert_onset_ms: onset_ms,
+        calibration_heading_error_deg: heading_error,
+    })
+}
+
+/// Prints `report` as a table.
+pub fn print(report: &Report) {
+    println!(
+        "{} | filter {} ({:.1} ms delay) | noise {} | {} frames",
+        report.task, report.filter, report.filter_delay_ms, report.noise, report.frames
+    );
+    println!(
+        "raw joint-angle error (before filtering): max {:.2e} rad; calibration heading error {:+.2} deg",
+        report.raw_angle_max_error_rad, report.calibration_heading_error_deg
+    );
+    println!("filtered joint-angle RMSE, deg:");
+    for (name, rmse) in &report.joint_angle_rmse_rad {
+        println!("  {name:<16} {:8.3}", rmse.to_degrees());
+    }
+    println!(
+        "{:<16} {:>9} {:>11} {:>10} {:>10} {:>10} {:>10}",
+        "L5/S1", "RMSE", "peak error", "true max", "est. max", "true min", "est. min"
+    );
+    for a in &report.l5s1 {
+        println!(
+            "  {:<14} {:9.2} {:11.2} {:10.1} {:10.1} {:10.1} {:10.1}",
+            a.name, a.rmse, a.peak_error, a.true_peak, a.estimated_peak, a.true_min, a.estimated_min
+        );
+    }
+    println!(
+        "extension RMSE = {:.2} % of the true peak; alerts: {} true, {} raised; onset delay {}",
+        report.extension_rmse_fraction * 100.0,
+        report.alerts_true,
+        report.alerts_raised,
+        if report.alert_onset_ms.is_empty() {
+            "n/a".to_string()
+        } else {
+            let max = report.alert_onset_ms.iter().copied().fold(f64::MIN, f64::max);
+            let mean = report.alert_onset_ms.iter().sum::<f64>() / report.alert_onset_ms.len() as f64;
+            format!("mean {mean:.0} ms, max {max:.0} ms")
+        }
+    );
+}
+
+pub fn run(args: &EvaluateArgs) -> Result<()> {
+    let report = evaluate(args)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print(&report);
+    }
+    Ok(())
+}
