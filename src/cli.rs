@@ -29,9 +29,12 @@ pub enum Command {
     },
     /// Batch inverse dynamics: joint states CSV in, joint loads CSV out.
     Dynamics(crate::batch::DynamicsArgs),
-    /// Run a synthetic 10 kg squat lift through the Newton-Euler core and report the
-    /// L5/S1 peaks next to the paper's table 7.
+    /// Live demo: simulator (the four paper tasks), service and a console view of the
+    /// L5/S1 loads and alerts.
     Demo(crate::demo::DemoArgs),
+    /// Run a synthetic 10 kg lift through the Newton-Euler core (exact kinematics) and
+    /// report the L5/S1 peaks next to the paper's table 7.
+    Lift(crate::lift::LiftArgs),
     /// Simulate 16-IMU suits on workers and publish them over iceoryx2.
     Simulate(crate::simulate::SimulateArgs),
     /// Print a topic of one subject (imu, truth, joints, loads, alerts, ...) as it
@@ -191,6 +194,7 @@ pub fn run(cli: Cli) -> Result<()> {
         },
         Command::Dynamics(args) => crate::batch::run_dynamics(&args),
         Command::Demo(args) => crate::demo::run_demo(&args),
+        Command::Lift(args) => crate::lift::run_lift(&args),
         Command::Simulate(args) => crate::simulate::run(&args),
         Command::Subscribe(args) => crate::subscribe::run(&args),
         Command::Run(args) => crate::service::run(&args),

@@ -1,131 +1,143 @@
-//! `ergostream demo`: a synthetic 10 kg lift through the Newton–Euler core at 100 Hz,
-//! with the L5/S1 peaks set beside the primary paper's table 7.
+//! `ergostream demo`: the whole live chain on one machine. A simulator process (the
+//! four paper tasks in a loop, paper subject, typical sensor noise) publishes IMU
+//! frames and the true hand load; the service runs in this process; a console view
+//! prints the L5/S1 moments, compression and alerts as a third consumer of the
+//! service's topics. Other processes can subscribe too (same `--prefix`).
 
-use std::path::PathBuf;
-use std::time::Instant;
+use std::process::{Child, Command};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use ergostream_proto::{AlertEvent, LoadFrame, Topic};
+use iceoryx2::prelude::CallbackProgression;
 
-use crate::batch::StateWriter;
-use crate::cli::BodyArgs;
-use crate::dynamics::{forward_kinematics, rnea, Data, Pose, State};
-use crate::sim::tasks;
+use crate::cli::{BodyArgs, IpcArgs};
+use crate::ingest::{run_stream, StreamEvent};
+use crate::ipc::{IpcSettings, StreamSubscriber};
+use crate::service::{describe_alert, supervise, ServiceConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
-    /// Lifting task (squat-symmetric-close, stoop-symmetric-far).
-    #[arg(long, default_value = "squat-symmetric-close")]
-    pub task: String,
-    /// Sample rate, Hz.
-    #[arg(long, default_value_t = 100.0)]
-    pub rate_hz: f64,
-    /// Also write the joint states (input format of `ergostream dynamics`).
-    #[arg(long, value_name = "FILE")]
-    pub states: Option<PathBuf>,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Console lines per second of the L5/S1 view.
+    #[arg(long, default_value_t = 4.0)]
+    pub rate: f64,
+    /// Filter of the service.
+    #[arg(long, default_value = crate::pipeline::DEFAULT_FILTER)]
+    pub filter: String,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
     #[command(flatten)]
     pub body: BodyArgs,
 }
 
-/// The paper's table 7, "this study" rows: mean and SD of absolute peak L5/S1 moments,
-/// N m (extension, lateral flexion, twist).
-fn table_7(task: &str) -> Option<[(f64, f64); 3]> {
-    match task {
-        "squat-symmetric-close" => Some([(173.0, 20.0), (35.0, 13.0), (32.0, 11.0)]),
-        "stoop-symmetric-far" => Some([(181.0, 23.0), (32.0, 11.0), (21.0, 13.0)]),
-        _ => None,
+const SUBJECT: u32 = 1;
+
+/// Stops the simulator process when dropped.
+struct Simulator(Child);
+
+impl Drop for Simulator {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on our own child's pid; no memory is touched.
+        unsafe {
+            libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let _ = self.0.wait();
     }
 }
 
-pub fn run_demo(args: &DemoArgs) -> Result<()> {
-    let model = args.body.build()?;
-    let movement = tasks::task(&args.task).with_context(|| {
-        format!(
-            "unknown task `{}` (known: {})",
-            args.task,
-            tasks::TASKS.join(", ")
-        )
-    })?;
-    anyhow::ensure!(
-        args.rate_hz.is_finite() && args.rate_hz > 0.0,
-        "--rate-hz must be positive"
-    );
-    let mut state = State::new(&model);
-    let mut data = Data::new(&model);
-    let mut writer = match &args.states {
-        Some(p) => Some(StateWriter::new(
-            &model,
-            std::io::BufWriter::new(
-                std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
-            ),
-        )?),
-        None => None,
-    };
-    let names = ["l5s1_extension", "l5s1_lateral_flexion", "l5s1_twist"];
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| model.output_index(n).expect("paper model outputs"))
-        .collect();
-    let mut peaks = [(0.0f64, 0.0f64); 3];
-    let mut lowest_palm = f64::INFINITY;
-    let frames = (movement.duration_s() * args.rate_hz).round() as usize + 1;
-    let mut busy = std::time::Duration::ZERO;
-    for i in 0..frames {
-        let t = i as f64 / args.rate_hz;
-        movement.sample(&model, t, &mut state);
-        let start = Instant::now();
-        rnea(&model, &mut data, &state)?;
-        busy += start.elapsed();
-        for (k, &o) in idx.iter().enumerate() {
-            if data.named[o].abs() > peaks[k].0.abs() {
-                peaks[k] = (data.named[o], t);
+fn start_simulator(args: &DemoArgs) -> Result<Simulator> {
+    let exe = std::env::current_exe().context("locating the ergostream binary")?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["simulate", "--task", "paper-tasks", "--noise", "typical"]);
+    cmd.args(["--first-subject", &SUBJECT.to_string()]);
+    if let Some(p) = &args.ipc.prefix {
+        cmd.args(["--prefix", p]);
+    }
+    if let Some(c) = &args.ipc.iceoryx2_config {
+        cmd.arg("--iceoryx2-config").arg(c);
+    }
+    Ok(Simulator(cmd.spawn().context("starting the simulator")?))
+}
+
+/// Prints the loads and alerts of one subject until `stop`.
+fn console(settings: &IpcSettings, stop: &AtomicBool, every_s: f64) -> Result<()> {
+    let node = settings.node(&format!("ergostream-console-{}", std::process::id()))?;
+    let loads = StreamSubscriber::<LoadFrame>::new(&node, Topic::Loads, SUBJECT)?;
+    let alerts = StreamSubscriber::<AlertEvent>::new(&node, Topic::Alerts, SUBJECT)?;
+    let every_ns = (every_s * 1e9) as u64;
+    let mut next_ns = 0u64;
+    let mut active: u32 = 0;
+    run_stream(&node, &loads, Some(stop), |event| {
+        while let Ok(Some(a)) = alerts.receive() {
+            if a.phase == 1 {
+                active += 1;
+            } else {
+                active = active.saturating_sub(1);
             }
+            println!("  ** {}", describe_alert(&a));
         }
-        forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
-        lowest_palm = lowest_palm.min(data.world_from_frame[34].translation.y);
-        if let Some(w) = writer.as_mut() {
-            w.write(t, &state)?;
+        match event {
+            StreamEvent::Frame(f) if f.estimate_time_ns >= next_ns => {
+                next_ns = f.estimate_time_ns + every_ns;
+                println!(
+                        "t {:8.2} s  load {:4.1} kg  L5/S1 extension {:+7.1}  lateral {:+6.1}  twist {:+6.1} N m  compression {:5.0} N{}",
+                        f.estimate_time_ns as f64 * 1e-9,
+                        f.hand_load_kg,
+                        f.named[0],
+                        f.named[1],
+                        f.named[2],
+                        f.l5s1_compression_n,
+                        if active > 0 { "  [ALERT]" } else { "" }
+                    );
+            }
+            StreamEvent::Lost => println!("  (no loads for 250 ms)"),
+            _ => {}
         }
-    }
-    if let Some(w) = writer {
-        w.finish()?;
-    }
-    println!(
-        "task {} ({} frames at {} Hz, {:.1} kg load {:.1}-{:.1} s), model {}",
-        movement.name,
-        frames,
-        args.rate_hz,
-        movement.loads.first().map_or(0.0, |l| l.2),
-        movement.loads.first().map_or(0.0, |l| l.0),
-        movement.loads.first().map_or(0.0, |l| l.1),
-        model.name
-    );
-    println!("lowest palm height {lowest_palm:.3} m");
-    println!(
-        "{:<22} {:>12} {:>8}   {:>16}",
-        "L5/S1 absolute peak", "N m", "at s", "paper table 7"
-    );
-    for (k, n) in names.iter().enumerate() {
-        let reference =
-            table_7(movement.name).map_or("-".to_string(), |r| format!("{:.0} +- {:.0}", r[k].0, r[k].1));
+        CallbackProgression::Continue
+    })?;
+    Ok(())
+}
+
+pub fn run_demo(args: &DemoArgs) -> Result<()> {
+    anyhow::ensure!(args.rate > 0.0, "--rate must be positive");
+    let model = Arc::new(args.body.build()?);
+    let mut settings = args.ipc.settings()?;
+    settings.handle_signals = false;
+    let config = ServiceConfig {
+        subjects: vec![SUBJECT],
+        filter: args.filter.clone(),
+        ..ServiceConfig::default()
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    let duration = args.duration.map(Duration::from_secs_f64);
+    println!("ergostream demo: simulator (four paper tasks, 10 kg), service and console; Ctrl-C stops");
+    let reports = runtime.block_on(async {
+        let console_task = {
+            let (settings, stop) = (settings.clone(), stop.clone());
+            let every = 1.0 / args.rate;
+            tokio::task::spawn_blocking(move || console(&settings, &stop, every))
+        };
+        let simulator = start_simulator(args)?;
+        let reports = supervise(settings, model, config, stop.clone(), duration).await;
+        stop.store(true, Ordering::Relaxed);
+        drop(simulator);
+        console_task.await.context("console task")??;
+        reports
+    })?;
+    for r in reports {
         println!(
-            "{:<22} {:>12.1} {:>8.2}   {:>16}",
-            n,
-            peaks[k].0.abs(),
-            peaks[k].1,
-            reference
-        );
-    }
-    println!("(a synthetic symmetric lift: lateral flexion and twist stay near zero; the paper's come from real, imperfect movement)");
-    println!(
-        "inverse dynamics: {:.2} us per frame (mean over {frames} frames, wall clock)",
-        busy.as_secs_f64() * 1e6 / frames as f64
-    );
-    if let Some(p) = &args.states {
-        println!(
-            "joint states written to {} (replay with `ergostream dynamics --input {} --output loads.csv`)",
-            p.display(),
-            p.display()
+            "subject {}: {} frames received, {} skipped, {} outputs, {} calibrations, {} alert events",
+            r.subject, r.received, r.rejected, r.outputs, r.calibrations, r.alerts
         );
     }
     Ok(())

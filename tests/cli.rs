@@ -19,7 +19,7 @@ fn text(o: &Output) -> (String, String) {
 
 fn demo_states(dir: &Path) -> std::path::PathBuf {
     let states = dir.join("states.csv");
-    let o = ergostream(&["demo", "--states", states.to_str().unwrap()]);
+    let o = ergostream(&["lift", "--states", states.to_str().unwrap()]);
     assert!(o.status.success(), "{:?}", text(&o));
     states
 }
@@ -98,7 +98,7 @@ fn dynamics_replays_a_state_file() {
         .iter()
         .map(|r| r[ext].parse::<f64>().unwrap())
         .fold(0.0f64, f64::max);
-    let (demo_out, _) = text(&ergostream(&["demo"]));
+    let (demo_out, _) = text(&ergostream(&["lift"]));
     let line = demo_out
         .lines()
         .find(|l| l.starts_with("l5s1_extension"))
@@ -198,7 +198,7 @@ fn bad_arguments_are_refused_clearly() {
     assert!(err.contains("mass = -3"), "{err}");
     let (_, err) = text(&ergostream(&["model", "show", "--length", "l27=abc"]));
     assert!(err.contains("l27=abc") && err.contains("not a number"), "{err}");
-    let (_, err) = text(&ergostream(&["demo", "--task", "juggle"]));
+    let (_, err) = text(&ergostream(&["lift", "--task", "juggle"]));
     assert!(err.contains("unknown task `juggle`"), "{err}");
     let (_, err) = text(&ergostream(&["model", "show", "--model", "/nonexistent.toml"]));
     assert!(err.contains("/nonexistent.toml: cannot read"), "{err}");

@@ -378,14 +378,13 @@ impl SubjectPipeline {
         self.flags = flags;
         if flags & flags::WARMING_UP == 0 {
             let [e, l, t] = self.l5s1_moments;
-            let mut n = 0;
-            for alert in self.monitor.push(
+            let events = self.monitor.push(
                 self.estimate_time_ns,
                 frame.sequence,
                 [e, l, t, self.compression_n],
-            ) {
-                self.alerts[n] = Some(*alert);
-                n += 1;
+            );
+            for (slot, alert) in self.alerts.iter_mut().zip(events) {
+                *slot = Some(*alert);
             }
         }
         Ok(Outcome::Output)
