@@ -62,6 +62,8 @@ pub struct Calibrator {
     count: usize,
     quat_sum: [Vector4<f64>; N_SENSORS],
     gyro_sum: [Vector3<f64>; N_SENSORS],
+    /// Samples per sensor in the window (sensors may drop out of single frames).
+    samples: [usize; N_SENSORS],
     /// Whether a calibration is wanted (at start, and on request).
     pub armed: bool,
 }
@@ -81,6 +83,7 @@ impl Calibrator {
             count: 0,
             quat_sum: [Vector4::zeros(); N_SENSORS],
             gyro_sum: [Vector3::zeros(); N_SENSORS],
+            samples: [0; N_SENSORS],
             armed: true,
         }
     }
@@ -97,8 +100,11 @@ impl Calibrator {
     }
 
     fn is_still(&self, frame: &ImuFrame) -> bool {
-        frame.valid_mask == (1 << N_SENSORS) - 1
-            && frame.samples.iter().all(|s| {
+        frame.valid_mask != 0
+            && frame.samples.iter().enumerate().all(|(i, s)| {
+                if frame.valid_mask & (1 << i) == 0 {
+                    return true;
+                }
                 let g = Vector3::from(s.gyro_sensor.map(f64::from));
                 let a = Vector3::from(s.free_acc_world.map(f64::from));
                 g.norm() <= self.config.max_gyro_rad_s && a.norm() <= self.config.max_free_acc_m_s2
@@ -106,7 +112,8 @@ impl Calibrator {
     }
 
     /// Feeds one checked frame; returns the calibration when an armed still window
-    /// completes (all 16 sensors present and still for the whole window).
+    /// completes: every present sample still for the whole window, and each of the 16
+    /// sensors present in at least half of its frames.
     pub fn push(&mut self, frame: &ImuFrame) -> Option<Calibration> {
         if !self.armed {
             return None;
@@ -115,23 +122,35 @@ impl Calibrator {
             self.count = 0;
             return None;
         }
+        if self.count == 0 {
+            self.samples = [0; N_SENSORS];
+        }
         for (i, s) in frame.samples.iter().enumerate() {
+            if frame.valid_mask & (1 << i) == 0 {
+                continue;
+            }
             let q = Vector4::from(s.orientation_wxyz.map(f64::from));
-            if self.count == 0 {
+            let g = Vector3::from(s.gyro_sensor.map(f64::from));
+            if self.samples[i] == 0 {
                 self.quat_sum[i] = q;
-                self.gyro_sum[i] = Vector3::from(s.gyro_sensor.map(f64::from));
+                self.gyro_sum[i] = g;
             } else {
                 // q and -q are the same rotation: add the one nearer the running mean.
                 self.quat_sum[i] += if q.dot(&self.quat_sum[i]) < 0.0 { -q } else { q };
-                self.gyro_sum[i] += Vector3::from(s.gyro_sensor.map(f64::from));
+                self.gyro_sum[i] += g;
             }
+            self.samples[i] += 1;
         }
         self.count += 1;
         if self.count < self.frames_needed {
             return None;
         }
+        if self.samples.iter().any(|&n| 2 * n < self.frames_needed) {
+            // A sensor was mostly absent: start a new window.
+            self.count = 0;
+            return None;
+        }
         self.armed = false;
-        let n = self.count as f64;
         self.count = 0;
         let world_r_sensor: [Matrix3<f64>; N_SENSORS] = std::array::from_fn(|i| {
             let m = self.quat_sum[i].normalize();
@@ -149,7 +168,7 @@ impl Calibrator {
         let w0 = world_from_frame0(heading_rad);
         Some(Calibration {
             mount: std::array::from_fn(|i| self.neutral[i].transpose() * w0.transpose() * world_r_sensor[i]),
-            gyro_bias: std::array::from_fn(|i| self.gyro_sum[i] / n),
+            gyro_bias: std::array::from_fn(|i| self.gyro_sum[i] / self.samples[i] as f64),
             heading_rad,
             timestamp_ns: frame.timestamp_ns,
         })
