@@ -27,8 +27,8 @@ pub struct RunArgs {
     /// Service configuration (TOML; see deploy/ergostream.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Subject ids to serve (overrides the configuration's list).
-    #[arg(long = "subject", value_name = "ID")]
+    /// Subject id to serve; repeat for several (overrides the configuration's list).
+    #[arg(long = "subject-id", value_name = "ID")]
     pub subjects: Vec<u32>,
     /// Filter: paper, butterworth-fast or sg-gyro (overrides the configuration).
     #[arg(long)]

@@ -1,6 +1,8 @@
 //! Shared helpers for the integration tests.
 #![allow(dead_code)]
 
+pub mod procs;
+
 use std::path::PathBuf;
 
 use ergostream::dynamics::{forward_kinematics, Data, Pose, State};

@@ -1,0 +1,97 @@
+//! Child processes and iceoryx2 prefixes for multi-process tests.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// A child process that is killed and reaped when dropped.
+pub struct Proc(pub Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A unique iceoryx2 prefix; its files are removed when dropped.
+pub struct Prefix(pub String);
+
+impl Prefix {
+    pub fn new(test: &str) -> Self {
+        Prefix(format!("es{}_{test}_", std::process::id()))
+    }
+    /// Shared-memory segments of this prefix other than iceoryx2's per-prefix
+    /// management segment (which outlives its processes by design).
+    pub fn leftovers(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.0) && !n.ends_with("global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Prefix {
+    fn drop(&mut self) {
+        for dir in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+            if let Ok(entries) = std::fs::read_dir(dir) {
+                for e in entries.flatten() {
+                    if e.file_name().to_string_lossy().starts_with(&self.0) {
+                        let p = e.path();
+                        let _ = std::fs::remove_dir_all(&p).or_else(|_| std::fs::remove_file(&p));
+                    }
+                }
+            }
+        }
+    }
+}
+
+pub fn ergostream(prefix: &Prefix, args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ergostream"));
+    c.args(args).env("ERGOSTREAM_IPC_PREFIX", &prefix.0);
+    c
+}
+
+/// Collects a child's output lines in the background.
+pub fn collect(stream: impl std::io::Read + Send + 'static) -> Arc<Mutex<Vec<String>>> {
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
+            sink.lock().unwrap().push(line);
+        }
+    });
+    lines
+}
+
+pub fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+pub fn subscribed(lines: &Arc<Mutex<Vec<String>>>) -> bool {
+    lines
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|l| l.contains("subscribed, waiting for frames"))
+}
+
+pub fn wait_exit(child: &mut Proc, timeout: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.0.try_wait().unwrap() {
+            return status;
+        }
+        assert!(start.elapsed() < timeout, "process did not exit in {timeout:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}

@@ -1,0 +1,166 @@
+//! The service as a separate process: simulator → `run` → subscribers, every frame
+//! accounted for, a source that stops and comes back, clean shutdown on SIGTERM.
+
+mod common;
+
+use std::process::Stdio;
+use std::time::Duration;
+
+use common::procs::{collect, ergostream, subscribed, wait_exit, wait_for, Prefix, Proc};
+use ergostream_proto::LoadFrame;
+
+fn sigterm(p: &Proc) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
+    }
+}
+
+fn simulate(prefix: &Prefix, frames: u32) -> Proc {
+    let frames = frames.to_string();
+    let args = [
+        "simulate",
+        "--first-subject",
+        "5",
+        "--task",
+        "squat-symmetric-close",
+        "--noise",
+        "none",
+        "--count",
+        &frames,
+        "--speed",
+        "4",
+    ];
+    Proc(ergostream(prefix, &args).stderr(Stdio::null()).spawn().unwrap())
+}
+
+#[test]
+fn simulator_service_subscriber_every_frame_accounted_for() {
+    let prefix = Prefix::new("service");
+    let mut run = Proc(
+        ergostream(&prefix, &["run", "--subject-id", "5"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let run_log = collect(run.0.stderr.take().unwrap());
+    wait_for("the service to start", Duration::from_secs(20), || {
+        run_log
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("waiting for a still N-pose"))
+    });
+    // 800 outputs: frames 100..600 of the first source (the first second calibrates),
+    // all 300 of the second (calibration is kept).
+    let mut loads = Proc(
+        ergostream(
+            &prefix,
+            &[
+                "subscribe",
+                "loads",
+                "--subject",
+                "5",
+                "--format",
+                "jsonl",
+                "--count",
+                "800",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let loads_out = collect(loads.0.stdout.take().unwrap());
+    let loads_err = collect(loads.0.stderr.take().unwrap());
+    let mut alerts = Proc(
+        ergostream(
+            &prefix,
+            &["subscribe", "alerts", "--subject", "5", "--format", "jsonl"],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let alerts_out = collect(alerts.0.stdout.take().unwrap());
+    let alerts_err = collect(alerts.0.stderr.take().unwrap());
+    wait_for("subscribers", Duration::from_secs(20), || {
+        subscribed(&loads_err) && subscribed(&alerts_err)
+    });
+
+    let mut first = simulate(&prefix, 600);
+    assert!(wait_exit(&mut first, Duration::from_secs(30)).success());
+    wait_for("the first source's outputs", Duration::from_secs(20), || {
+        loads_out.lock().unwrap().len() >= 500
+    });
+    // The source stops for longer than the loss timeout, then a new one starts.
+    std::thread::sleep(Duration::from_millis(400));
+    let mut second = simulate(&prefix, 300);
+    assert!(wait_exit(&mut second, Duration::from_secs(30)).success());
+    assert!(wait_exit(&mut loads, Duration::from_secs(20)).success());
+
+    let frames: Vec<LoadFrame> = loads_out
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(frames.len(), 800);
+    let sequences: Vec<u64> = frames.iter().map(|f| f.sequence).collect();
+    let expected: Vec<u64> = (100..600).chain(0..300).collect();
+    assert_eq!(sequences, expected, "every frame once, in order");
+    assert!(frames
+        .iter()
+        .all(|f| f.subject_id == 5 && f.l5s1_compression_n.is_finite()));
+    // The true 10 kg load reached the service over the hand-load topic.
+    assert!(frames.iter().any(|f| f.hand_load_kg == 10.0));
+    let peak = frames.iter().map(|f| f.named[0]).fold(f64::MIN, f64::max);
+    assert!((200.0..260.0).contains(&peak), "peak extension {peak}");
+
+    sigterm(&run);
+    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+    let log = run_log.lock().unwrap().join("\n");
+    assert!(
+        log.contains("900 frames received, 0 skipped, 800 outputs, 1 calibrations"),
+        "{log}"
+    );
+    assert!(log.contains("warning L5/S1 compression above 3400 N"), "{log}");
+    let starts = alerts_out
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|l| l.contains("\"phase\":1"))
+        .count();
+    assert!(starts >= 2, "alert starts seen by a subscriber: {starts}");
+    sigterm(&alerts);
+    assert!(wait_exit(&mut alerts, Duration::from_secs(10)).success());
+}
+
+#[test]
+fn a_bad_service_configuration_names_the_field() {
+    let prefix = Prefix::new("badconfig");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("service.toml");
+    std::fs::write(
+        &path,
+        "filter = \"sg-gyro\"\n[limits]\ncompression_n = { warning = -3 }\n",
+    )
+    .unwrap();
+    let out = ergostream(&prefix, &["run", "--config", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("service.toml") && err.contains("compression.warning"),
+        "{err}"
+    );
+    std::fs::write(&path, "filtr = \"paper\"\n").unwrap();
+    let out = ergostream(&prefix, &["run", "--config", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("service.toml") && err.contains("filtr"), "{err}");
+}
