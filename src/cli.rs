@@ -43,6 +43,8 @@ pub enum Command {
     /// The service: calibration, joint angles, filtering, Newton-Euler loads and L5/S1
     /// alerts for each subject, live over iceoryx2.
     Run(crate::service::RunArgs),
+    /// Publish a control message (calibrate) or a hand load to the service.
+    Send(crate::send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
     Evaluate(crate::evaluate::EvaluateArgs),
 }
@@ -199,6 +201,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Subscribe(args) => crate::subscribe::run(&args),
         Command::Run(args) => crate::service::run(&args),
         Command::Evaluate(args) => crate::evaluate::run(&args),
+        Command::Send(args) => crate::send::run(&args),
     }
 }
 

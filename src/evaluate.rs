@@ -212,7 +212,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
                     .to_degrees();
             }
             Outcome::WaitingForNPose(..) => {}
-            Outcome::Output => {
+            Outcome::Output | Outcome::Recalibrated { .. } => {
                 for (a, b) in pipeline.q_raw.iter().zip(&truth.q) {
                     raw_max = raw_max.max((a - b).abs());
                 }

@@ -16,6 +16,7 @@ pub mod ipc;
 pub mod lift;
 pub mod model;
 pub mod pipeline;
+pub mod send;
 pub mod service;
 pub mod sim;
 pub mod simulate;

@@ -298,7 +298,15 @@ pub fn serve_subject(
                     "calibrated from the N-pose"
                 );
             }
-            Ok(Outcome::Output) => {
+            Ok(outcome @ (Outcome::Output | Outcome::Recalibrated { .. })) => {
+                if let Outcome::Recalibrated { heading_rad } = outcome {
+                    report.calibrations += 1;
+                    tracing::info!(
+                        subject,
+                        heading_deg = heading_rad.to_degrees(),
+                        "calibrated again"
+                    );
+                }
                 fill_outputs(&pipeline, frame, &mut joints, &mut loads);
                 let sent = joints_pub.send(&joints).and_then(|_| loads_pub.send(&loads));
                 if let Err(e) = sent {

@@ -239,7 +239,8 @@ fn recalibration_on_request() {
         }
         let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
         let Some(frame) = frame else { continue };
-        if let Outcome::Calibrated { .. } = p.process(&model, &frame).unwrap() {
+        if let Outcome::Calibrated { .. } | Outcome::Recalibrated { .. } = p.process(&model, &frame).unwrap()
+        {
             calibrations.push((k, p.calibration.clone().unwrap()));
         }
     }

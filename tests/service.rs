@@ -95,10 +95,19 @@ fn simulator_service_subscriber_every_frame_accounted_for() {
     wait_for("the first source's outputs", Duration::from_secs(20), || {
         loads_out.lock().unwrap().len() >= 500
     });
+    // A supervisor asks for a new calibration while no source runs; the next source
+    // starts in the N-pose.
+    let mut sent = Proc(
+        ergostream(&prefix, &["send", "--subject", "5", "--linger", "2", "calibrate"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     // The source stops for longer than the loss timeout, then a new one starts.
     std::thread::sleep(Duration::from_millis(400));
     let mut second = simulate(&prefix, 300);
     assert!(wait_exit(&mut second, Duration::from_secs(30)).success());
+    assert!(wait_exit(&mut sent, Duration::from_secs(10)).success());
     assert!(wait_exit(&mut loads, Duration::from_secs(20)).success());
 
     let frames: Vec<LoadFrame> = loads_out
@@ -123,10 +132,11 @@ fn simulator_service_subscriber_every_frame_accounted_for() {
     assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
     let log = run_log.lock().unwrap().join("\n");
     assert!(
-        log.contains("900 frames received, 0 skipped, 800 outputs, 1 calibrations"),
+        log.contains("900 frames received, 0 skipped, 800 outputs, 2 calibrations"),
         "{log}"
     );
     assert!(log.contains("warning L5/S1 compression above 3400 N"), "{log}");
+    assert!(log.contains("calibration requested"), "{log}");
     let starts = alerts_out
         .lock()
         .unwrap()

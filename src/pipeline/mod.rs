@@ -116,6 +116,9 @@ pub enum Outcome {
     Calibrated { heading_rad: f64 },
     /// Joint states and loads are ready in the pipeline's fields.
     Output,
+    /// Calibrated again (on request) from the window that ended with this frame; the
+    /// output is ready as for [`Outcome::Output`].
+    Recalibrated { heading_rad: f64 },
 }
 
 /// One subject's pipeline state.
@@ -265,13 +268,18 @@ impl SubjectPipeline {
     /// Processes one checked frame (see `ingest`).
     pub fn process(&mut self, model: &Model, frame: &ImuFrame) -> Result<Outcome, RneaError> {
         self.alerts = [None; MAX_EVENTS_PER_FRAME];
+        let mut recalibrated = None;
         if let Some(c) = self.calibrator.push(frame) {
             let heading_rad = c.heading_rad;
+            let first = self.calibration.is_none();
             self.calibration = Some(c);
-            self.q_raw.iter_mut().for_each(|v| *v = 0.0);
-            self.qd_raw.iter_mut().for_each(|v| *v = 0.0);
-            self.last = None;
-            return Ok(Outcome::Calibrated { heading_rad });
+            if first {
+                self.q_raw.iter_mut().for_each(|v| *v = 0.0);
+                self.qd_raw.iter_mut().for_each(|v| *v = 0.0);
+                self.last = None;
+                return Ok(Outcome::Calibrated { heading_rad });
+            }
+            recalibrated = Some(heading_rad);
         }
         if self.calibration.is_none() {
             let (n, need) = self.calibrator.progress();
@@ -387,7 +395,10 @@ impl SubjectPipeline {
                 *slot = Some(*alert);
             }
         }
-        Ok(Outcome::Output)
+        Ok(match recalibrated {
+            Some(heading_rad) => Outcome::Recalibrated { heading_rad },
+            None => Outcome::Output,
+        })
     }
 
     fn push_filters(&mut self) {
