@@ -155,6 +155,31 @@ fn savitzky_golay_is_exact_for_quadratics() {
 }
 
 #[test]
+fn value_only_push_matches_the_full_push() {
+    for kind in [
+        FilterKind::SavitzkyGolay { half_window: 4 },
+        FilterKind::Butterworth {
+            order: 6,
+            cutoff_hz: 2.5,
+        },
+    ] {
+        let mut full = ChannelFilter::new(kind, 2, 100.0).unwrap();
+        let mut value_only = full.clone();
+        let (mut v, mut r, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let (mut w, mut s1, mut s2) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        for k in 0..50 {
+            let x = [(k as f64 * 0.3).sin(), k as f64];
+            full.push(&x, &mut v, &mut r, &mut a);
+            value_only.push_value(&x, &mut w, &mut s1, &mut s2);
+            assert!(
+                (v[0] - w[0]).abs() < 1e-12 && (v[1] - w[1]).abs() < 1e-12,
+                "{kind:?} {k}"
+            );
+        }
+    }
+}
+
+#[test]
 fn bad_parameters_are_refused() {
     assert!(butterworth_sos(5, 2.5, 100.0).is_err());
     assert!(butterworth_sos(6, 60.0, 100.0).is_err());

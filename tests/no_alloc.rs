@@ -1,18 +1,26 @@
 //! The per-frame path allocates nothing: counted with a global allocator.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use ergostream::dynamics::{forward_kinematics, rnea, Data, ExternalWrench, Pose, State};
 use ergostream::model::Model;
 use nalgebra::Vector3;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    /// Allocations made by this thread (tests run in parallel threads).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -34,7 +42,7 @@ fn rnea_and_forward_kinematics_do_not_allocate() {
         force_in_frame: Vector3::x(),
         moment_in_frame: Vector3::y(),
     });
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for i in 0..1000 {
         let t = i as f64 * 0.01;
         for k in 0..model.nv() {
@@ -44,5 +52,63 @@ fn rnea_and_forward_kinematics_do_not_allocate() {
         rnea(&model, &mut data, &state).unwrap();
         forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
     }
-    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst) - before, 0);
+    assert_eq!(allocations() - before, 0);
+}
+
+/// The live per-frame path: ingest checks, calibration, angles, filters, Newton–Euler,
+/// compression, monitor (with alerts) and the wire frames, over a session with gaps
+/// and missing sensors.
+#[test]
+fn the_pipeline_per_frame_does_not_allocate() {
+    use clap::Parser;
+    use ergostream::ingest::FrameCheck;
+    use ergostream::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
+    use ergostream::service::fill_outputs;
+    use ergostream::simulate::{Session, SimulateArgs};
+    use ergostream_proto::{JointFrame, LoadFrame};
+
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        args: SimulateArgs,
+    }
+    let args = Wrap::parse_from(["sim", "--task", "stoop-asymmetric-close", "--noise", "typical"]).args;
+    let mut session = Session::new(&args).unwrap();
+    let model = session.model.clone();
+    let mut frames = Vec::new();
+    let mut loads = Vec::new();
+    for k in 0..900u64 {
+        let t = 1_000_000_000 + k * 10_000_000;
+        let (f, truth) = session.step(0, k, t).unwrap();
+        loads.push(truth.hand_load_kg);
+        if let Some(mut f) = f {
+            if (400..405).contains(&k) {
+                f.valid_mask &= !(1 << 12);
+            }
+            if !(500..503).contains(&k) {
+                frames.push(f);
+            }
+        }
+    }
+    let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+    let mut check = FrameCheck::default();
+    let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
+    let (mut outputs, mut alerts) = (0, 0);
+    let before = allocations();
+    for f in &frames {
+        let k = f.sequence as usize;
+        if k > 0 && loads[k] != loads[k - 1] {
+            p.set_hand_load(f.timestamp_ns, loads[k]);
+        }
+        if check.check(f).is_err() {
+            continue;
+        }
+        if let Outcome::Output = p.process(&model, f).unwrap() {
+            fill_outputs(&p, f, &mut jf, &mut lf);
+            outputs += 1;
+            alerts += p.alerts().count();
+        }
+    }
+    assert_eq!(allocations() - before, 0);
+    assert!(outputs > 600 && alerts > 0, "{outputs} outputs, {alerts} alerts");
 }

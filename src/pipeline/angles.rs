@@ -58,7 +58,13 @@ fn rot_x(a: f64) -> Matrix3<f64> {
 }
 
 fn rot_z(a: f64) -> Matrix3<f64> {
-    *Rotation3::from_axis_angle(&Vector3::z_axis(), a).matrix()
+    let (s, c) = a.sin_cos();
+    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// `Rx(a)` for `sin(a) = s`, `cos(a) = 0` (a twist of +-pi/2).
+fn rot_x_quarter(s: f64) -> Matrix3<f64> {
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -s, 0.0, s, 0.0)
 }
 
 /// The angle `q` whose `Rz(q)` is closest to `m` (least squares).
@@ -66,13 +72,20 @@ fn z_angle(m: &Matrix3<f64>) -> f64 {
     (m[(1, 0)] - m[(0, 1)]).atan2(m[(0, 0)] + m[(1, 1)])
 }
 
-/// Rotation angle of `m`, rad.
+/// Rotation angle of `m`, rad (accurate near 0, unlike `acos` of the trace).
 fn rotation_angle(m: &Matrix3<f64>) -> f64 {
-    ((m.trace() - 1.0) * 0.5).clamp(-1.0, 1.0).acos()
+    let sin2 = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    )
+    .norm();
+    sin2.atan2(m.trace() - 1.0)
 }
 
+/// `a` moved into [-pi, pi] by whole turns.
 fn wrap(a: f64) -> f64 {
-    a.sin().atan2(a.cos())
+    a - std::f64::consts::TAU * (a / std::f64::consts::TAU).round()
 }
 
 impl AnglePlan {
@@ -262,9 +275,14 @@ impl AngleSolver {
                     if !held {
                         locked = solve_three(&m, g.twist, [g.vars[0], g.vars[1], g.vars[2]], q);
                     }
-                    let r1 = rot_z(q[g.vars[0]]) * rot_x(s2.asin());
-                    let r2 = r1 * rot_z(o2 + q[g.vars[1]]) * rot_x(s3.asin());
-                    let chain = r2 * rot_z(o3 + q[g.vars[2]]);
+                    let r1 = rot_z(q[g.vars[0]]) * rot_x_quarter(s2);
+                    let r2 = r1 * rot_z(o2 + q[g.vars[1]]) * rot_x_quarter(s3);
+                    // Away from gimbal lock three angles fit any rotation exactly.
+                    let chain = if held || locked {
+                        r2 * rot_z(o3 + q[g.vars[2]])
+                    } else {
+                        m
+                    };
                     (
                         chain,
                         [
@@ -277,7 +295,7 @@ impl AngleSolver {
             };
             self.gimbal_locked[gi] = locked;
             self.held[gi] = held;
-            self.residual[gi] = if held {
+            self.residual[gi] = if held || (g.vars.len() == 3 && !locked) {
                 0.0
             } else {
                 rotation_angle(&(chain.transpose() * m))
@@ -348,16 +366,16 @@ fn solve_three(
         // rest to the third.
         let b = if cb > 0.0 { 0.0 } else { std::f64::consts::PI };
         let a = prev[0];
-        let k = rot_x(s2.asin()) * rot_z(b) * rot_x(s3.asin());
+        let k = rot_x_quarter(s2) * rot_z(b) * rot_x_quarter(s3);
         let c = z_angle(&(k.transpose() * rot_z(a).transpose() * m));
         [[a, b - o2, c - o3]; 2]
     } else {
-        let branch = |sb: f64| {
-            let a = (m[(1, 2)] / (s3 * sb)).atan2(m[(0, 2)] / (s3 * sb));
-            let c = (-m[(2, 1)] / (s2 * sb)).atan2(m[(2, 0)] / (s2 * sb));
-            [a, sb.atan2(cb) - o2, c - o3]
-        };
-        [branch(sb_abs), branch(-sb_abs)]
+        // sin(b) > 0; the other branch (sin(b) < 0) is (a + pi, -b, c + pi).
+        let a = (m[(1, 2)] * s3).atan2(m[(0, 2)] * s3);
+        let c = (-m[(2, 1)] * s2).atan2(m[(2, 0)] * s2);
+        let b = sb_abs.atan2(cb);
+        let pi = std::f64::consts::PI;
+        [[a, b - o2, c - o3], [a + pi, -b - o2, c + pi - o3]]
     };
     let distance = |c: &[f64; 3]| (0..3).map(|k| wrap(c[k] - prev[k]).abs()).sum::<f64>();
     let best = if distance(&candidates[0]) <= distance(&candidates[1]) {

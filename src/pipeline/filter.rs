@@ -207,6 +207,39 @@ impl ChannelFilter {
         self.primed = false;
     }
 
+    /// As [`Self::push`], for a caller that needs the value only (the Savitzky–Golay
+    /// filter then skips its derivative sums).
+    pub fn push_value(
+        &mut self,
+        x: &[f64],
+        value: &mut [f64],
+        scratch_rate: &mut [f64],
+        scratch_acc: &mut [f64],
+    ) {
+        if let Core::SavitzkyGolay { weights, ring, head } = &mut self.core {
+            let n = weights[0].len();
+            let prime = !self.primed;
+            self.primed = true;
+            for c in 0..self.channels {
+                let r = &mut ring[c * n..(c + 1) * n];
+                if prime {
+                    r.iter_mut().for_each(|v| *v = x[c]);
+                }
+                r[*head] = x[c];
+                let (newer, older) = r.split_at(*head + 1);
+                value[c] = older
+                    .iter()
+                    .chain(newer)
+                    .zip(&weights[0])
+                    .map(|(s, w)| s * w)
+                    .sum();
+            }
+            *head = (*head + 1) % n;
+        } else {
+            self.push(x, value, scratch_rate, scratch_acc);
+        }
+    }
+
     /// Takes one sample per channel; writes the filtered value and its first and second
     /// time derivatives (unit/s, unit/s^2), all for the instant [`Self::delay_s`] ago.
     pub fn push(&mut self, x: &[f64], value: &mut [f64], rate: &mut [f64], acc: &mut [f64]) {
@@ -250,10 +283,10 @@ impl ChannelFilter {
                         r.iter_mut().for_each(|v| *v = x[c]);
                     }
                     r[*head] = x[c];
+                    // Oldest sample sits just after the newest: two contiguous runs.
+                    let (newer, older) = r.split_at(*head + 1);
                     let (mut v, mut d, mut a) = (0.0, 0.0, 0.0);
-                    for k in 0..n {
-                        // Oldest sample sits just after the newest.
-                        let s = r[(*head + 1 + k) % n];
+                    for (k, &s) in older.iter().chain(newer).enumerate() {
                         v += weights[0][k] * s;
                         d += weights[1][k] * s;
                         a += weights[2][k] * s;

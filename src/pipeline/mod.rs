@@ -403,7 +403,12 @@ impl SubjectPipeline {
 
     fn push_filters(&mut self) {
         let [v, r, a] = &mut self.angle_out;
-        self.angle_filter.push(&self.q_raw, v, r, a);
+        if self.config.filter.rates_from_gyro {
+            // Rates come from the gyroscopes: only the angles' value is needed.
+            self.angle_filter.push_value(&self.q_raw, v, r, a);
+        } else {
+            self.angle_filter.push(&self.q_raw, v, r, a);
+        }
         if self.config.filter.rates_from_gyro {
             let [v, r, a] = &mut self.rate_out;
             self.rate_filter.push(&self.qd_raw, v, r, a);

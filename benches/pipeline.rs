@@ -1,0 +1,103 @@
+//! Per-frame cost of the live pipeline for one subject: calibrated orientations →
+//! joint angles and gyroscope rates → filters → Newton–Euler → compression → monitor,
+//! plus the copy into the wire frames. Frames come from the simulator with typical
+//! noise (stoop-asymmetric-close), replayed with increasing sequence numbers.
+
+use clap::Parser;
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
+use ergostream::pipeline::filter::{ChannelFilter, FilterKind};
+use ergostream::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline};
+use ergostream::service::fill_outputs;
+use ergostream::simulate::{Session, SimulateArgs};
+use ergostream_proto::{ImuFrame, JointFrame, LoadFrame};
+
+#[derive(Parser)]
+struct Wrap {
+    #[command(flatten)]
+    args: SimulateArgs,
+}
+
+fn frames() -> (ergostream::model::Model, Vec<ImuFrame>) {
+    let args = Wrap::parse_from(["sim", "--task", "stoop-asymmetric-close", "--noise", "typical"]).args;
+    let mut session = Session::new(&args).unwrap();
+    let model = session.model.clone();
+    let frames = (0..650u64)
+        .filter_map(|k| session.step(0, k, k * 10_000_000).unwrap().0)
+        .collect();
+    (model, frames)
+}
+
+fn bench(c: &mut Criterion) {
+    let (model, frames) = frames();
+    for name in ["sg-gyro", "paper"] {
+        let config = PipelineConfig {
+            filter: filter_choice(name).unwrap(),
+            ..PipelineConfig::default()
+        };
+        let mut p = SubjectPipeline::new(&model, config).unwrap();
+        // Calibrate on the lead-in.
+        for f in &frames[..150] {
+            p.process(&model, f).unwrap();
+        }
+        let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
+        let mut n: u64 = 1000;
+        c.bench_function(&format!("pipeline_frame_{name}"), |b| {
+            b.iter(|| {
+                let mut f = frames[150 + (n as usize % (frames.len() - 150))];
+                f.sequence = n;
+                f.timestamp_ns = n * 10_000_000;
+                n += 1;
+                let o = p.process(&model, black_box(&f)).unwrap();
+                if o == Outcome::Output {
+                    fill_outputs(&p, &f, &mut jf, &mut lf);
+                }
+                black_box(lf.l5s1_compression_n)
+            })
+        });
+    }
+    // The stages alone.
+    let measured: Vec<usize> = ergostream::model::sensors::frame_sensors(&model)
+        .into_iter()
+        .map(|(f, _)| f)
+        .collect();
+    let mut solver = AngleSolver::new(&model, AnglePlan::new(&model, &measured).unwrap());
+    let mut data = ergostream::dynamics::Data::new(&model);
+    let q0: Vec<f64> = (0..model.nv()).map(|k| 0.3 * (k as f64).sin()).collect();
+    ergostream::dynamics::forward_kinematics(&model, &mut data, &q0, &ergostream::dynamics::Pose::identity());
+    let world_r: Vec<_> = data.world_from_frame.iter().map(|p| p.rotation).collect();
+    let mask = vec![true; model.n_frames()];
+    let mut q = q0.clone();
+    c.bench_function("joint_angles_closed_form", |b| {
+        b.iter(|| {
+            solver.solve(black_box(&world_r), &mask, &mut q);
+            black_box(q[0])
+        })
+    });
+    let mut f = ChannelFilter::new(FilterKind::SavitzkyGolay { half_window: 4 }, 38, 100.0).unwrap();
+    let (mut v, mut r, mut a) = (vec![0.0; 38], vec![0.0; 38], vec![0.0; 38]);
+    c.bench_function("savitzky_golay_38_channels", |b| {
+        b.iter(|| {
+            f.push(black_box(&q0), &mut v, &mut r, &mut a);
+            black_box(a[0])
+        })
+    });
+    let mut f = ChannelFilter::new(
+        FilterKind::Butterworth {
+            order: 6,
+            cutoff_hz: 2.5,
+        },
+        38,
+        100.0,
+    )
+    .unwrap();
+    c.bench_function("butterworth6_38_channels", |b| {
+        b.iter(|| {
+            f.push(black_box(&q0), &mut v, &mut r, &mut a);
+            black_box(a[0])
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
