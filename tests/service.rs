@@ -174,3 +174,13 @@ fn a_bad_service_configuration_names_the_field() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("service.toml") && err.contains("filtr"), "{err}");
 }
+
+#[test]
+fn the_shipped_configuration_loads() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/ergostream.toml");
+    let c = ergostream::service::ServiceConfig::load(&path).unwrap();
+    assert_eq!(c.subjects, vec![1, 2]);
+    assert_eq!(c.limits_for(1).compression_n.warning, Some(3400.0));
+    assert_eq!(c.limits_for(2).compression_n.warning, Some(2700.0));
+    assert_eq!(c.limits_for(2).extension_nm.critical, Some(220.0));
+}
