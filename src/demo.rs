@@ -17,7 +17,7 @@ use iceoryx2::prelude::CallbackProgression;
 use crate::cli::{BodyArgs, IpcArgs};
 use crate::ingest::{run_stream, StreamEvent};
 use crate::ipc::{IpcSettings, StreamSubscriber};
-use crate::service::{describe_alert, supervise, ServiceConfig};
+use crate::service::{describe_alert, describe_loads, supervise, ServiceConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
@@ -86,15 +86,10 @@ fn console(settings: &IpcSettings, stop: &AtomicBool, every_s: f64) -> Result<()
             StreamEvent::Frame(f) if f.estimate_time_ns >= next_ns => {
                 next_ns = f.estimate_time_ns + every_ns;
                 println!(
-                        "t {:8.2} s  load {:4.1} kg  L5/S1 extension {:+7.1}  lateral {:+6.1}  twist {:+6.1} N m  compression {:5.0} N{}",
-                        f.estimate_time_ns as f64 * 1e-9,
-                        f.hand_load_kg,
-                        f.named[0],
-                        f.named[1],
-                        f.named[2],
-                        f.l5s1_compression_n,
-                        if active > 0 { "  [ALERT]" } else { "" }
-                    );
+                    "{}{}",
+                    describe_loads(f),
+                    if active > 0 { "  [ALERT]" } else { "" }
+                );
             }
             StreamEvent::Lost => println!("  (no loads for 250 ms)"),
             _ => {}

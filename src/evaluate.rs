@@ -120,25 +120,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
         let names: Vec<&str> = FILTERS.iter().map(|f| f.name).collect();
         bail!("unknown filter `{}` (known: {})", args.filter, names.join(", "));
     };
-    let sim_args = SimulateArgs {
-        task: args.task.clone(),
-        subjects: 1,
-        first_subject: 1,
-        count: None,
-        duration: None,
-        speed: 1.0,
-        fast: true,
-        noise: args.noise,
-        seed: args.seed,
-        lead_in: 2.0,
-        rate_hz: 100.0,
-        stamp_at_send: false,
-        ipc: crate::cli::IpcArgs {
-            prefix: None,
-            iceoryx2_config: None,
-        },
-        body: args.body.clone(),
-    };
+    let sim_args = SimulateArgs::offline(&args.task, args.noise, args.seed, args.body.clone());
     let mut session = Session::new(&sim_args)?;
     for l in &mut session.movement.loads {
         l.2 = args.load_kg;

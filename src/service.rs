@@ -16,7 +16,7 @@ use iceoryx2::prelude::CallbackProgression;
 use serde::Deserialize;
 
 use crate::cli::{BodyArgs, IpcArgs};
-use crate::ingest::{run_stream, FrameCheck, StreamEnd, StreamEvent};
+use crate::ingest::{run_stream, FrameCheck, StreamEvent};
 use crate::ipc::{IpcSettings, StreamPublisher, StreamSubscriber};
 use crate::model::Model;
 use crate::pipeline::monitor::{Alert, Limits, Phase, Quantity};
@@ -142,6 +142,19 @@ pub fn describe_alert(a: &AlertEvent) -> String {
             a.subject_id, a.duration_s, a.peak, a.impulse
         )
     }
+}
+
+/// One-line summary of a loads frame: time, hand load, L5/S1 moments, compression.
+pub fn describe_loads(f: &LoadFrame) -> String {
+    format!(
+        "t {:10.3} s  load {:4.1} kg  L5/S1 extension {:+7.1}  lateral {:+6.1}  twist {:+6.1} N m  compression {:5.0} N",
+        f.estimate_time_ns as f64 * 1e-9,
+        f.hand_load_kg,
+        f.named[0],
+        f.named[1],
+        f.named[2],
+        f.l5s1_compression_n
+    )
 }
 
 /// The wire form of an alert.
@@ -353,7 +366,7 @@ pub fn serve_subject(
     if let Some(e) = failure {
         return Err(e.context(format!("subject {subject}")));
     }
-    debug_assert!(matches!(end, StreamEnd::Signal | StreamEnd::Stopped));
+    tracing::info!(subject, ?end, "stopped");
     Ok(report)
 }
 

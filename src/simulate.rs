@@ -67,6 +67,32 @@ pub struct SimulateArgs {
     pub body: BodyArgs,
 }
 
+impl SimulateArgs {
+    /// One subject, unpaced, 100 Hz, 2 s lead-in: the session `evaluate` and tests
+    /// step through in-process.
+    pub fn offline(task: &str, noise: NoiseArg, seed: u64, body: BodyArgs) -> Self {
+        SimulateArgs {
+            task: task.into(),
+            subjects: 1,
+            first_subject: 1,
+            count: None,
+            duration: None,
+            speed: 1.0,
+            fast: true,
+            noise,
+            seed,
+            lead_in: 2.0,
+            rate_hz: 100.0,
+            stamp_at_send: false,
+            ipc: IpcArgs {
+                prefix: None,
+                iceoryx2_config: None,
+            },
+            body,
+        }
+    }
+}
+
 /// One simulated worker: movement, suit and the model's per-frame data.
 pub struct Worker {
     pub id: u32,

@@ -131,14 +131,9 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
         Format::Jsonl => jsonl(out, f),
         Format::Table => writeln!(
             out,
-            "{:>8} {:>14.3}  load {:>5.1} kg  L5/S1 extension {:+8.2}  lateral {:+7.2}  twist {:+7.2} N m  compression {:7.0} N  flags {:#04x}",
+            "{:>8} {}  flags {:#04x}",
             f.sequence,
-            f.estimate_time_ns as f64 * 1e-9,
-            f.hand_load_kg,
-            f.named[0],
-            f.named[1],
-            f.named[2],
-            f.l5s1_compression_n,
+            crate::service::describe_loads(f),
             f.flags
         ),
     }

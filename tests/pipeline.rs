@@ -92,25 +92,7 @@ fn run_edited(
     frames: u64,
     mut edit: impl FnMut(u64, &mut ImuFrame) -> bool,
 ) -> Vec<(u64, Result<Outcome, Rejection>, u32, f64)> {
-    let args = SimulateArgs {
-        task: task.into(),
-        subjects: 1,
-        first_subject: 1,
-        count: None,
-        duration: None,
-        speed: 1.0,
-        fast: true,
-        noise: NoiseArg::None,
-        seed: 3,
-        lead_in: 2.0,
-        rate_hz: 100.0,
-        stamp_at_send: false,
-        ipc: ergostream::cli::IpcArgs {
-            prefix: None,
-            iceoryx2_config: None,
-        },
-        body: body(),
-    };
+    let args = SimulateArgs::offline(task, NoiseArg::None, 3, body());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
@@ -210,25 +192,7 @@ fn gaps_are_bridged_or_restart_the_filters() {
 /// hold time and finds the same mounting.
 #[test]
 fn recalibration_on_request() {
-    let args = SimulateArgs {
-        task: "stand".into(),
-        subjects: 1,
-        first_subject: 1,
-        count: None,
-        duration: None,
-        speed: 1.0,
-        fast: true,
-        noise: NoiseArg::Typical,
-        seed: 4,
-        lead_in: 2.0,
-        rate_hz: 100.0,
-        stamp_at_send: false,
-        ipc: ergostream::cli::IpcArgs {
-            prefix: None,
-            iceoryx2_config: None,
-        },
-        body: body(),
-    };
+    let args = SimulateArgs::offline("stand", NoiseArg::Typical, 4, body());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();

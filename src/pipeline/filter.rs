@@ -221,18 +221,8 @@ impl ChannelFilter {
             let prime = !self.primed;
             self.primed = true;
             for c in 0..self.channels {
-                let r = &mut ring[c * n..(c + 1) * n];
-                if prime {
-                    r.iter_mut().for_each(|v| *v = x[c]);
-                }
-                r[*head] = x[c];
-                let (newer, older) = r.split_at(*head + 1);
-                value[c] = older
-                    .iter()
-                    .chain(newer)
-                    .zip(&weights[0])
-                    .map(|(s, w)| s * w)
-                    .sum();
+                let window = ring_push(&mut ring[c * n..(c + 1) * n], *head, x[c], prime);
+                value[c] = window.zip(&weights[0]).map(|(s, w)| s * w).sum();
             }
             *head = (*head + 1) % n;
         } else {
@@ -278,15 +268,9 @@ impl ChannelFilter {
             Core::SavitzkyGolay { weights, ring, head } => {
                 let n = weights[0].len();
                 for c in 0..self.channels {
-                    let r = &mut ring[c * n..(c + 1) * n];
-                    if prime {
-                        r.iter_mut().for_each(|v| *v = x[c]);
-                    }
-                    r[*head] = x[c];
-                    // Oldest sample sits just after the newest: two contiguous runs.
-                    let (newer, older) = r.split_at(*head + 1);
+                    let window = ring_push(&mut ring[c * n..(c + 1) * n], *head, x[c], prime);
                     let (mut v, mut d, mut a) = (0.0, 0.0, 0.0);
-                    for (k, &s) in older.iter().chain(newer).enumerate() {
+                    for (k, &s) in window.enumerate() {
                         v += weights[0][k] * s;
                         d += weights[1][k] * s;
                         a += weights[2][k] * s;
@@ -299,6 +283,18 @@ impl ChannelFilter {
             }
         }
     }
+}
+
+/// Writes `x` at `head` of one channel's ring (filling it with `x` when `prime`) and
+/// returns the window, oldest sample first.
+fn ring_push(r: &mut [f64], head: usize, x: f64, prime: bool) -> impl Iterator<Item = &f64> {
+    if prime {
+        r.iter_mut().for_each(|v| *v = x);
+    }
+    r[head] = x;
+    // The oldest sample sits just after the newest: two contiguous runs.
+    let (newer, older) = r.split_at(head + 1);
+    older.iter().chain(newer)
 }
 
 /// Steady state of a cascade for a constant input `u`.
