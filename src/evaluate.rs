@@ -69,8 +69,9 @@ pub struct Report {
     /// Filtered angle RMSE per named joint, rad.
     pub joint_angle_rmse_rad: Vec<(String, f64)>,
     pub l5s1: Vec<AxisError>,
-    /// Extension RMSE as a fraction of the true peak extension.
-    pub extension_rmse_fraction: f64,
+    /// Extension RMSE as a fraction of the true peak extension (none when the true
+    /// peak is below 1 N m).
+    pub extension_rmse_fraction: Option<f64>,
     pub alerts_true: usize,
     pub alerts_raised: usize,
     /// Onset delay of each true alert that was raised, ms.
@@ -266,7 +267,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
             .zip(&joint_series)
             .map(|(j, s)| (j.name.clone(), s.rmse()))
             .collect(),
-        extension_rmse_fraction: l5[0].rmse / l5[0].true_peak.abs().max(1e-9),
+        extension_rmse_fraction: (l5[0].true_peak >= 1.0).then(|| l5[0].rmse / l5[0].true_peak),
         l5s1: l5,
         alerts_true: true_onsets.len(),
         alerts_raised: raised.len(),
@@ -300,8 +301,13 @@ pub fn print(report: &Report) {
         );
     }
     println!(
-        "extension RMSE = {:.2} % of the true peak; alerts: {} true, {} raised; onset delay {}",
-        report.extension_rmse_fraction * 100.0,
+        "extension RMSE: {}; alerts: {} true, {} raised; onset delay {}",
+        report
+            .extension_rmse_fraction
+            .map_or("n/a (true peak below 1 N m)".to_string(), |f| format!(
+                "{:.2} %",
+                f * 100.0
+            )),
         report.alerts_true,
         report.alerts_raised,
         if report.alert_onset_ms.is_empty() {
