@@ -305,7 +305,7 @@ pub fn print(report: &Report) {
         report
             .extension_rmse_fraction
             .map_or("n/a (true peak below 1 N m)".to_string(), |f| format!(
-                "{:.2} %",
+                "{:.2} % of the true peak",
                 f * 100.0
             )),
         report.alerts_true,

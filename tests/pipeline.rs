@@ -55,11 +55,8 @@ fn default_pipeline_meets_its_accuracy_figures() {
     for task in ergostream::sim::tasks::PAPER_TASKS {
         let r = eval(task, NoiseArg::Typical, ergostream::pipeline::DEFAULT_FILTER);
         assert!(r.filter_delay_ms <= 50.0, "{task}: {}", r.filter_delay_ms);
-        assert!(
-            r.extension_rmse_fraction <= 0.05,
-            "{task}: {}",
-            r.extension_rmse_fraction
-        );
+        let fraction = r.extension_rmse_fraction.unwrap();
+        assert!(fraction <= 0.05, "{task}: {fraction}");
         assert!(
             r.alerts_true > 0,
             "{task}: the truth never crossed the action limit"
