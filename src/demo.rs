@@ -84,7 +84,7 @@ fn console(settings: &IpcSettings, stop: &AtomicBool, every_s: f64) -> Result<()
         }
         match event {
             StreamEvent::Frame(f) if f.estimate_time_ns >= next_ns => {
-                next_ns = f.estimate_time_ns + every_ns;
+                next_ns = f.estimate_time_ns.saturating_add(every_ns);
                 println!(
                     "{}{}",
                     describe_loads(f),
@@ -100,7 +100,17 @@ fn console(settings: &IpcSettings, stop: &AtomicBool, every_s: f64) -> Result<()
 }
 
 pub fn run_demo(args: &DemoArgs) -> Result<()> {
-    anyhow::ensure!(args.rate > 0.0, "--rate must be positive");
+    anyhow::ensure!(
+        args.rate.is_finite() && args.rate >= 0.1,
+        "--rate {}: must be at least 0.1 lines per second",
+        args.rate
+    );
+    if let Some(d) = args.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0 && d < 1e9,
+            "--duration {d}: must be a positive number of seconds"
+        );
+    }
     let model = Arc::new(args.body.build()?);
     let mut settings = args.ipc.settings()?;
     settings.handle_signals = false;
@@ -117,12 +127,12 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
     let duration = args.duration.map(Duration::from_secs_f64);
     println!("ergostream demo: simulator (four paper tasks, 10 kg), service and console; Ctrl-C stops");
     let reports = runtime.block_on(async {
+        let simulator = start_simulator(args)?;
         let console_task = {
             let (settings, stop) = (settings.clone(), stop.clone());
             let every = 1.0 / args.rate;
             tokio::task::spawn_blocking(move || console(&settings, &stop, every))
         };
-        let simulator = start_simulator(args)?;
         let reports = supervise(settings, model, config, stop.clone(), duration).await;
         stop.store(true, Ordering::Relaxed);
         drop(simulator);

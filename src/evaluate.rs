@@ -195,7 +195,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
                     .to_degrees();
             }
             Outcome::WaitingForNPose(..) => {}
-            Outcome::Output | Outcome::Recalibrated { .. } => {
+            Outcome::Output | Outcome::Recalibrated { .. } | Outcome::RecalibrationRefused { .. } => {
                 for (a, b) in pipeline.q_raw.iter().zip(&truth.q) {
                     raw_max = raw_max.max((a - b).abs());
                 }

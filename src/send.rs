@@ -35,8 +35,9 @@ pub fn run(args: &SendArgs) -> Result<()> {
     let settings = args.ipc.settings()?;
     let node = settings.node(&format!("ergostream-send-{}", std::process::id()))?;
     anyhow::ensure!(
-        args.linger.is_finite() && args.linger >= 0.0,
-        "--linger must be a non-negative number of seconds"
+        (0.0..=3600.0).contains(&args.linger),
+        "--linger {}: must be between 0 and 3600 s",
+        args.linger
     );
     let now = monotonic_ns();
     let (reached, _publisher): (usize, Box<dyn std::any::Any>) = match args.message {

@@ -211,6 +211,26 @@ pub fn fill_outputs(p: &SubjectPipeline, frame: &ImuFrame, joints: &mut JointFra
     }
 }
 
+/// Publishes and logs the alert events of the pipeline's last step.
+fn publish_alerts(
+    pipeline: &SubjectPipeline,
+    publisher: &StreamPublisher<AlertEvent>,
+    subject: u32,
+    report: &mut SubjectReport,
+) -> Result<(), crate::ipc::IpcError> {
+    for a in pipeline.alerts() {
+        let ev = alert_event(subject, a);
+        report.alerts += 1;
+        if a.phase == Phase::Start {
+            tracing::warn!("{}", describe_alert(&ev));
+        } else {
+            tracing::info!("{}", describe_alert(&ev));
+        }
+        publisher.send(&ev)?;
+    }
+    Ok(())
+}
+
 /// Serves one subject until `stop` turns true.
 pub fn serve_subject(
     settings: &IpcSettings,
@@ -252,15 +272,18 @@ pub fn serve_subject(
                 tracing::info!(subject, "IMU source live");
                 return CallbackProgression::Continue;
             }
-            StreamEvent::Lost => {
-                tracing::warn!(subject, "IMU source lost (no frame for 250 ms)");
+            StreamEvent::Lost | StreamEvent::Died => {
+                if matches!(event, StreamEvent::Died) {
+                    tracing::warn!(subject, "IMU source died");
+                    check.source_reset();
+                } else {
+                    tracing::warn!(subject, "IMU source lost (no frame for 250 ms)");
+                }
                 pipeline.source_reset();
-                return CallbackProgression::Continue;
-            }
-            StreamEvent::Died => {
-                tracing::warn!(subject, "IMU source died");
-                pipeline.source_reset();
-                check.source_reset();
+                if let Err(e) = publish_alerts(&pipeline, &alerts_pub, subject, &mut report) {
+                    failure = Some(e.into());
+                    return CallbackProgression::Stop;
+                }
                 return CallbackProgression::Continue;
             }
         };
@@ -284,6 +307,10 @@ pub fn serve_subject(
         if frame.sequence == 0 {
             check.source_reset();
             pipeline.source_reset();
+            if let Err(e) = publish_alerts(&pipeline, &alerts_pub, subject, &mut report) {
+                failure = Some(e.into());
+                return CallbackProgression::Stop;
+            }
         }
         if let Err(reason) = check.check(frame) {
             report.rejected += 1;
@@ -311,14 +338,22 @@ pub fn serve_subject(
                     "calibrated from the N-pose"
                 );
             }
-            Ok(outcome @ (Outcome::Output | Outcome::Recalibrated { .. })) => {
-                if let Outcome::Recalibrated { heading_rad } = outcome {
-                    report.calibrations += 1;
-                    tracing::info!(
+            Ok(outcome) => {
+                match outcome {
+                    Outcome::Recalibrated { heading_rad } => {
+                        report.calibrations += 1;
+                        tracing::info!(
+                            subject,
+                            heading_deg = heading_rad.to_degrees(),
+                            "calibrated again"
+                        );
+                    }
+                    Outcome::RecalibrationRefused { max_angle_rad } => tracing::warn!(
                         subject,
-                        heading_deg = heading_rad.to_degrees(),
-                        "calibrated again"
-                    );
+                        max_angle_deg = max_angle_rad.to_degrees(),
+                        "still, but not in the N-pose: calibration keeps waiting"
+                    ),
+                    _ => {}
                 }
                 fill_outputs(&pipeline, frame, &mut joints, &mut loads);
                 let sent = joints_pub.send(&joints).and_then(|_| loads_pub.send(&loads));
@@ -327,21 +362,12 @@ pub fn serve_subject(
                     return CallbackProgression::Stop;
                 }
                 report.outputs += 1;
-                for a in pipeline.alerts() {
-                    let ev = alert_event(subject, a);
-                    report.alerts += 1;
-                    if a.phase == Phase::Start {
-                        tracing::warn!("{}", describe_alert(&ev));
-                    } else {
-                        tracing::info!("{}", describe_alert(&ev));
-                    }
-                    if let Err(e) = alerts_pub.send(&ev) {
-                        failure = Some(e.into());
-                        return CallbackProgression::Stop;
-                    }
+                if let Err(e) = publish_alerts(&pipeline, &alerts_pub, subject, &mut report) {
+                    failure = Some(e.into());
+                    return CallbackProgression::Stop;
                 }
                 if pipeline.estimate_time_ns >= next_cumulative_ns {
-                    next_cumulative_ns = pipeline.estimate_time_ns + period_ns;
+                    next_cumulative_ns = pipeline.estimate_time_ns.saturating_add(period_ns);
                     let c = pipeline.monitor.cumulative;
                     let msg = CumulativeLoad {
                         timestamp_ns: pipeline.estimate_time_ns,
@@ -416,7 +442,7 @@ pub async fn supervise(
     duration: Option<std::time::Duration>,
 ) -> Result<Vec<SubjectReport>> {
     let filter = filter_choice(&config.filter).context("filter")?;
-    let mut tasks = Vec::new();
+    let mut tasks = tokio::task::JoinSet::new();
     for &subject in &config.subjects {
         let pipeline = PipelineConfig {
             filter,
@@ -425,9 +451,7 @@ pub async fn supervise(
         };
         let (settings, model, stop) = (settings.clone(), model.clone(), stop.clone());
         let period = config.cumulative_period_s;
-        tasks.push(tokio::task::spawn_blocking(move || {
-            serve_subject(&settings, &model, pipeline, period, subject, &stop)
-        }));
+        tasks.spawn_blocking(move || serve_subject(&settings, &model, pipeline, period, subject, &stop));
     }
     eprintln!(
         "ergostream run: serving subjects {:?} with filter {} (Ctrl-C to stop)",
@@ -436,19 +460,23 @@ pub async fn supervise(
     let watcher = tokio::spawn(stop_on_signal(stop.clone(), duration));
     let mut reports = Vec::new();
     let mut first_error = None;
-    for t in tasks {
-        match t.await {
-            Ok(Ok(r)) => reports.push(r),
-            Ok(Err(e)) => {
-                stop.store(true, Ordering::Relaxed);
-                first_error.get_or_insert(e);
+    // In completion order: one subject failing stops the others at once.
+    while let Some(done) = tasks.join_next().await {
+        let failed = match done {
+            Ok(Ok(r)) => {
+                reports.push(r);
+                None
             }
-            Err(e) => {
-                stop.store(true, Ordering::Relaxed);
-                first_error.get_or_insert(anyhow::anyhow!("subject task failed: {e}"));
-            }
+            Ok(Err(e)) => Some(e),
+            Err(e) => Some(anyhow::anyhow!("subject task failed: {e}")),
+        };
+        if let Some(e) = failed {
+            tracing::error!("{e:#}; stopping the other subjects");
+            stop.store(true, Ordering::Relaxed);
+            first_error.get_or_insert(e);
         }
     }
+    reports.sort_by_key(|r| r.subject);
     watcher.abort();
     match first_error {
         Some(e) => Err(e),

@@ -218,3 +218,75 @@ fn recalibration_on_request() {
         assert!(angle.clamp(-1.0, 1.0).acos() < 0.5f64.to_radians());
     }
 }
+
+/// A re-calibration request is not satisfied by a still posture that is not the
+/// N-pose (here the squat's holds, with a 0.3 s hold time); the next N-pose does.
+#[test]
+fn recalibration_waits_for_the_n_pose() {
+    let args = SimulateArgs::offline("squat-symmetric-close", NoiseArg::None, 5, body());
+    let mut session = Session::new(&args).unwrap();
+    let model = session.model.clone();
+    let mut config = PipelineConfig::default();
+    config.stillness.hold_s = 0.3;
+    let mut p = SubjectPipeline::new(&model, config).unwrap();
+    let (mut refused, mut recalibrated) = (Vec::new(), Vec::new());
+    for k in 0..1300u64 {
+        if k == 260 {
+            p.request_calibration();
+        }
+        let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
+        match p.process(&model, &frame.unwrap()).unwrap() {
+            Outcome::RecalibrationRefused { max_angle_rad } => refused.push((k, max_angle_rad)),
+            Outcome::Recalibrated { .. } => recalibrated.push(k),
+            _ => {}
+        }
+    }
+    assert!(
+        !refused.is_empty() && refused.iter().all(|r| r.1 > 0.35),
+        "{refused:?}"
+    );
+    assert_eq!(recalibrated.len(), 1, "{recalibrated:?}");
+    assert!(recalibrated[0] > refused[0].0, "{recalibrated:?} {refused:?}");
+}
+
+/// An alert running when the stream breaks off ends with the break, not never.
+#[test]
+fn an_alert_cut_by_a_long_gap_ends() {
+    let mut active_at_gap = false;
+    let mut seen = Vec::new();
+    let args = SimulateArgs::offline("stoop-symmetric-far", NoiseArg::None, 6, body());
+    let mut session = Session::new(&args).unwrap();
+    let model = session.model.clone();
+    let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+    let mut gap_start = None;
+    for k in 0..650u64 {
+        let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
+        if let Some(g) = gap_start {
+            if k < g + 30 {
+                continue;
+            }
+        }
+        let _ = p.process(&model, &frame.unwrap()).unwrap();
+        seen.extend(p.alerts().map(|a| (k, a.phase)));
+        if gap_start.is_none() && p.monitor.active().count() > 0 {
+            active_at_gap = true;
+            gap_start = Some(k + 1);
+        }
+    }
+    assert!(active_at_gap);
+    let g = gap_start.unwrap();
+    let ends_at_resume = seen
+        .iter()
+        .filter(|(k, ph)| *k == g + 30 && *ph == ergostream::pipeline::monitor::Phase::End)
+        .count();
+    assert_eq!(ends_at_resume, 1, "{seen:?}");
+    let starts = seen
+        .iter()
+        .filter(|(_, ph)| *ph == ergostream::pipeline::monitor::Phase::Start)
+        .count();
+    let ends = seen
+        .iter()
+        .filter(|(_, ph)| *ph == ergostream::pipeline::monitor::Phase::End)
+        .count();
+    assert_eq!(starts, ends, "{seen:?}");
+}

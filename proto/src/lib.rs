@@ -33,7 +33,7 @@ pub mod flags {
     pub const GAP_BRIDGED: u32 = 1 << 1;
     /// The filters restarted recently; values are not yet settled (no alerts).
     pub const WARMING_UP: u32 = 1 << 2;
-    /// A 3-DOF joint was at gimbal lock (its outer angles are held).
+    /// A 3-DOF joint was at gimbal lock (its first angle held, the third takes the rest).
     pub const GIMBAL_LOCK: u32 = 1 << 3;
 }
 

@@ -105,6 +105,10 @@ pub enum PipelineError {
     Limits(#[from] monitor::LimitsError),
     #[error("the model has {0} joint variables; the wire format carries 38")]
     Variables(usize),
+    #[error("the model has {0} named outputs; the wire format carries 42, L5/S1 extension, lateral flexion and twist first")]
+    Outputs(usize),
+    #[error("the suit measures {0} segments below the base; the wire format carries 14")]
+    Groups(usize),
 }
 
 /// What one frame did.
@@ -119,7 +123,15 @@ pub enum Outcome {
     /// Calibrated again (on request) from the window that ended with this frame; the
     /// output is ready as for [`Outcome::Output`].
     Recalibrated { heading_rad: f64 },
+    /// A requested re-calibration found a still window that is not the N-pose (a joint
+    /// angle, under the current calibration, of `max_angle_rad`); it keeps waiting. The
+    /// output is ready as for [`Outcome::Output`].
+    RecalibrationRefused { max_angle_rad: f64 },
 }
+
+/// Largest joint angle (rad, under the current calibration) a still window may show to
+/// be taken as the N-pose when re-calibrating.
+pub const RECALIBRATION_MAX_ANGLE_RAD: f64 = 0.35;
 
 /// One subject's pipeline state.
 pub struct SubjectPipeline {
@@ -175,9 +187,16 @@ impl SubjectPipeline {
             return Err(PipelineError::Variables(model.nv()));
         }
         config.limits.validate()?;
+        let l5s1 = L5S1Outputs::find(model)?;
+        if model.outputs.len() != ergostream_proto::N_NAMED_OUTPUTS || l5s1.moments != [0, 1, 2] {
+            return Err(PipelineError::Outputs(model.outputs.len()));
+        }
         let sites = frame_sensors(model);
         let measured: Vec<usize> = sites.iter().map(|(f, _)| *f).collect();
         let plan = AnglePlan::new(model, &measured)?;
+        if plan.n_groups() != ergostream_proto::N_JOINT_GROUPS {
+            return Err(PipelineError::Groups(plan.n_groups()));
+        }
         let nv = model.nv();
         let kind = config.filter.kind;
         let angle_filter = ChannelFilter::new(kind, nv, config.rate_hz)?;
@@ -209,7 +228,7 @@ impl SubjectPipeline {
             },
             state: State::new(model),
             data: Data::new(model),
-            l5s1: L5S1Outputs::find(model)?,
+            l5s1,
             l5s1_moments: [0.0; 3],
             compression_n: 0.0,
             monitor: Monitor::new(config.limits),
@@ -250,10 +269,23 @@ impl SubjectPipeline {
         self.alerts.iter().flatten()
     }
 
-    /// The stream's source went away: the next frame starts afresh (filters restart,
+    /// The stream's source went away: active alerts end now (their end events are in
+    /// [`Self::alerts`]), and the next frame starts afresh (filters restart,
     /// calibration is kept).
     pub fn source_reset(&mut self) {
+        self.alerts = [None; MAX_EVENTS_PER_FRAME];
+        self.interrupt_alerts();
         self.last = None;
+    }
+
+    fn interrupt_alerts(&mut self) {
+        let sequence = self.last.map_or(0, |(s, _)| s);
+        let mut slots = self.alerts.iter_mut().filter(|a| a.is_none());
+        for alert in self.monitor.interrupt(sequence) {
+            if let Some(slot) = slots.next() {
+                *slot = Some(*alert);
+            }
+        }
     }
 
     fn restart_filters(&mut self) {
@@ -262,24 +294,33 @@ impl SubjectPipeline {
         self.base_filter.reset();
         self.frames_since_reset = 0;
         self.filled_in_window = 0;
-        self.monitor.reset_episodes();
+        self.interrupt_alerts();
     }
 
     /// Processes one checked frame (see `ingest`).
     pub fn process(&mut self, model: &Model, frame: &ImuFrame) -> Result<Outcome, RneaError> {
         self.alerts = [None; MAX_EVENTS_PER_FRAME];
         let mut recalibrated = None;
+        let mut refused = None;
         if let Some(c) = self.calibrator.push(frame) {
             let heading_rad = c.heading_rad;
-            let first = self.calibration.is_none();
-            self.calibration = Some(c);
-            if first {
+            if self.calibration.is_none() {
+                self.calibration = Some(c);
                 self.q_raw.iter_mut().for_each(|v| *v = 0.0);
                 self.qd_raw.iter_mut().for_each(|v| *v = 0.0);
                 self.last = None;
                 return Ok(Outcome::Calibrated { heading_rad });
             }
-            recalibrated = Some(heading_rad);
+            // Under the current calibration an N-pose has all angles near zero; a still
+            // window in another posture (holding a box while bent) is refused.
+            let max_angle_rad = self.q_raw.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if max_angle_rad > RECALIBRATION_MAX_ANGLE_RAD {
+                self.calibrator.request();
+                refused = Some(max_angle_rad);
+            } else {
+                self.calibration = Some(c);
+                recalibrated = Some(heading_rad);
+            }
         }
         if self.calibration.is_none() {
             let (n, need) = self.calibrator.progress();
@@ -395,9 +436,10 @@ impl SubjectPipeline {
                 *slot = Some(*alert);
             }
         }
-        Ok(match recalibrated {
-            Some(heading_rad) => Outcome::Recalibrated { heading_rad },
-            None => Outcome::Output,
+        Ok(match (recalibrated, refused) {
+            (Some(heading_rad), _) => Outcome::Recalibrated { heading_rad },
+            (_, Some(max_angle_rad)) => Outcome::RecalibrationRefused { max_angle_rad },
+            _ => Outcome::Output,
         })
     }
 

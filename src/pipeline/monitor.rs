@@ -234,10 +234,38 @@ impl Monitor {
         }
     }
 
-    /// Forgets running episodes (after a gap in the stream), keeping the totals.
-    pub fn reset_episodes(&mut self) {
+    /// Ends running episodes (the stream broke off: a long gap, a lost source): every
+    /// active alert gets its end event, at the last sample judged. Totals are kept.
+    pub fn interrupt(&mut self, sequence: u64) -> impl Iterator<Item = &Alert> {
+        self.events = [None; MAX_EVENTS_PER_FRAME];
+        let end_ns = self.last_ns.unwrap_or(0);
+        let mut n = 0;
+        for (qi, q) in Quantity::ALL.iter().enumerate() {
+            for (si, severity) in [Severity::Warning, Severity::Critical].into_iter().enumerate() {
+                let d = &self.detectors[qi][si];
+                let level = match severity {
+                    Severity::Warning => self.limits.levels(*q).warning,
+                    Severity::Critical => self.limits.levels(*q).critical,
+                };
+                if let (true, Some(level)) = (d.active, level) {
+                    self.events[n] = Some(Alert {
+                        phase: Phase::End,
+                        quantity: *q,
+                        severity,
+                        level,
+                        start_ns: d.start_ns,
+                        end_ns: end_ns.max(d.start_ns),
+                        peak: d.peak,
+                        impulse: d.impulse,
+                        sequence,
+                    });
+                    n += 1;
+                }
+            }
+        }
         self.detectors = [[Detector::default(); 2]; 4];
         self.last_ns = None;
+        self.events.iter().flatten()
     }
 
     /// Judges one sample of `[extension, lateral flexion, twist, compression]` at time
@@ -305,7 +333,7 @@ impl Monitor {
                         }
                         d.peak = d.peak.max(v);
                         let start = d.run_start_ns.unwrap_or(t_ns);
-                        if t_ns - start >= min_ns {
+                        if t_ns.saturating_sub(start) >= min_ns {
                             d.active = true;
                             d.start_ns = start;
                             d.run_start_ns = None;
@@ -317,21 +345,21 @@ impl Monitor {
                     } else {
                         d.run_start_ns = None;
                     }
+                } else if v < level * (1.0 - self.limits.hysteresis) {
+                    let start = *d.run_start_ns.get_or_insert(t_ns);
+                    if t_ns.saturating_sub(start) >= min_ns {
+                        if n_events < MAX_EVENTS_PER_FRAME {
+                            self.events[n_events] = Some(event(Phase::End, d));
+                            n_events += 1;
+                        }
+                        *d = Detector::default();
+                    }
                 } else {
+                    // The episode's impulse and peak count while the value is at or
+                    // above the release level.
                     d.impulse += v * dt;
                     d.peak = d.peak.max(v);
-                    if v < level * (1.0 - self.limits.hysteresis) {
-                        let start = *d.run_start_ns.get_or_insert(t_ns);
-                        if t_ns - start >= min_ns {
-                            if n_events < MAX_EVENTS_PER_FRAME {
-                                self.events[n_events] = Some(event(Phase::End, d));
-                                n_events += 1;
-                            }
-                            *d = Detector::default();
-                        }
-                    } else {
-                        d.run_start_ns = None;
-                    }
+                    d.run_start_ns = None;
                 }
             }
         }
