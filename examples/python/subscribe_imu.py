@@ -63,7 +63,7 @@ def main() -> int:
         .enable_safe_overflow(True)
         .history_size(50)
         .subscriber_max_buffer_size(64)
-        .max_publishers(2)
+        .max_publishers(4)
         .max_subscribers(16)
         .max_nodes(40)
         .open_or_create()
