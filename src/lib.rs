@@ -1,9 +1,11 @@
 //! ergostream: live IMU streaming and whole-body inverse dynamics for wearable-sensor
 //! ergonomics.
 //!
-//! Data flow: [`model`] (the body, built once) → [`sim`] (synthetic movements) →
-//! [`dynamics`] (kinematics and Newton–Euler per frame) → [`batch`] (recorded joint
-//! states in, joint loads out) and [`demo`].
+//! Data flow: [`model`] (the body, built once) and [`sim`] (synthetic movements and
+//! the suit) → [`simulate`] (IMU frames over [`ipc`]) → [`ingest`] (frame checks) →
+//! [`pipeline`] (calibration, joint angles, filters, [`dynamics`], L5/S1 loads and
+//! monitor) → [`service`] (topics out). [`demo`], [`evaluate`], [`send`],
+//! [`subscribe`], [`batch`] and [`lift`] are the other commands; [`cli`] parses them.
 
 pub mod batch;
 pub mod cli;
