@@ -133,6 +133,7 @@ fn gimbal_lock_gives_finite_continuous_angles() {
     // through the value where its sine vanishes.
     let mut q = vec![0.0; model.nv()];
     let mut prev_q = q.clone();
+    let mut qd = vec![0.0; model.nv()];
     let mut found_lock = false;
     for step in 0..=400 {
         let mut truth = vec![0.0; model.nv()];
@@ -148,6 +149,14 @@ fn gimbal_lock_gives_finite_continuous_angles() {
         let world_r: Vec<Matrix3<f64>> = data.world_from_frame.iter().map(|p| p.rotation).collect();
         solver.solve(&world_r, &all, &mut q);
         found_lock |= solver.gimbal_locked[g];
+        // Joint rates through the lock: finite (the outer rates grow as 1 / sin of the
+        // middle angle next to the lock, and are damped at it).
+        let omega = vec![nalgebra::Vector3::new(0.3, -0.2, 0.5); model.n_frames()];
+        solver.solve_rates(&omega, &all, &mut qd);
+        assert!(
+            qd.iter().all(|v| v.is_finite() && v.abs() < 1e7),
+            "step {step}: {qd:?}"
+        );
         assert!(q.iter().all(|v| v.is_finite()), "step {step}");
         let jump = q
             .iter()
