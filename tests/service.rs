@@ -184,3 +184,86 @@ fn the_shipped_configuration_loads() {
     assert_eq!(c.limits_for(2).compression_n.warning, Some(2700.0));
     assert_eq!(c.limits_for(2).extension_nm.critical, Some(220.0));
 }
+
+/// A Python process reads the service's loads from proto/README.md's layout and sees
+/// what a Rust subscriber sees.
+#[test]
+fn a_python_client_reads_the_loads() {
+    let prefix = Prefix::new("pyloads");
+    let mut run = Proc(
+        ergostream(&prefix, &["run", "--subject-id", "5"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let run_log = collect(run.0.stderr.take().unwrap());
+    wait_for("the service to start", Duration::from_secs(20), || {
+        run_log
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("waiting for a still N-pose"))
+    });
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/subscribe_loads.py");
+    let mut py = Proc(
+        std::process::Command::new("python3")
+            .arg(&script)
+            .args(["--subject", "5", "--count", "200", "--prefix", &prefix.0])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python3 (pip install -r tests/requirements.txt)"),
+    );
+    let py_out = collect(py.0.stdout.take().unwrap());
+    let py_err = collect(py.0.stderr.take().unwrap());
+    let mut rust = Proc(
+        ergostream(
+            &prefix,
+            &[
+                "subscribe",
+                "loads",
+                "--subject",
+                "5",
+                "--format",
+                "jsonl",
+                "--count",
+                "200",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let rust_out = collect(rust.0.stdout.take().unwrap());
+    let rust_err = collect(rust.0.stderr.take().unwrap());
+    wait_for("both subscribers", Duration::from_secs(20), || {
+        subscribed(&py_err) && subscribed(&rust_err)
+    });
+    let mut sim = simulate(&prefix, 320);
+    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    assert!(
+        wait_exit(&mut py, Duration::from_secs(10)).success(),
+        "{:?}",
+        py_err.lock().unwrap()
+    );
+    assert!(wait_exit(&mut rust, Duration::from_secs(10)).success());
+    sigterm(&run);
+    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+    std::thread::sleep(Duration::from_millis(100));
+    let rust: Vec<LoadFrame> = rust_out
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let py_lines = py_out.lock().unwrap().clone();
+    assert_eq!(py_lines.len(), 200);
+    assert_eq!(rust.len(), 200);
+    for (line, f) in py_lines.iter().zip(&rust) {
+        let v: Vec<f64> = line.split_whitespace().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v[0] as u64, f.sequence);
+        assert_eq!(v[1] as u64, f.estimate_time_ns);
+        assert!((v[3] - f.named[0]).abs() < 1e-5 && (v[6] - f.l5s1_compression_n).abs() < 1e-2);
+    }
+}
