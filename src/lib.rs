@@ -20,6 +20,7 @@ pub mod model;
 pub mod pipeline;
 pub mod send;
 pub mod service;
+pub mod session;
 pub mod sim;
 pub mod simulate;
 pub mod subscribe;

@@ -1,0 +1,164 @@
+//! Session files: round trip, and corrupted or truncated files that never panic and
+//! name the first bad record.
+
+mod common;
+
+use ergostream::session::format::{Annotation, Header, Record, SessionError, SessionReader, SessionWriter};
+use ergostream_proto::{HandLoad, ImuFrame, TruthFrame};
+use rand::Rng;
+
+fn sample_records() -> Vec<Record> {
+    let mut rng = common::rng(9);
+    let mut out = Vec::new();
+    for k in 0..60u64 {
+        let mut f = ImuFrame {
+            sequence: k,
+            timestamp_ns: 1_000 + k * 10_000_000,
+            subject_id: 3,
+            valid_mask: 0xffff,
+            ..Default::default()
+        };
+        for s in &mut f.samples {
+            s.orientation_wxyz = [rng.gen(), rng.gen(), rng.gen(), rng.gen()];
+            s.gyro_sensor = [rng.gen(), -1.5, 2.0];
+        }
+        out.push(Record::Imu(Box::new(f)));
+        if k % 10 == 0 {
+            let mut t = TruthFrame {
+                sequence: k,
+                ..Default::default()
+            };
+            t.q[5] = rng.gen();
+            out.push(Record::Truth(Box::new(t)));
+        }
+        if k == 20 {
+            out.push(Record::HandLoad(HandLoad {
+                timestamp_ns: f.timestamp_ns,
+                subject_id: 3,
+                reserved: 0,
+                kg: 10.0,
+            }));
+            out.push(Record::Annotation(Annotation {
+                timestamp_ns: f.timestamp_ns,
+                text: "lift-off".into(),
+            }));
+        }
+    }
+    out
+}
+
+fn write(records: &[Record]) -> (Vec<u8>, Vec<u64>) {
+    let header = Header::new(3, "paper", "test");
+    let mut w = SessionWriter::new(Vec::new(), &header).unwrap();
+    // Offsets at which each record starts.
+    let mut starts = Vec::new();
+    for r in records {
+        starts.push(w.bytes);
+        w.write(r).unwrap();
+    }
+    (w.into_inner(), starts)
+}
+
+fn read_all(bytes: &[u8]) -> (Vec<Record>, Option<SessionError>) {
+    let mut reader = match SessionReader::new(bytes, "test.ergo") {
+        Ok(r) => r,
+        Err(e) => return (Vec::new(), Some(e)),
+    };
+    let mut out = Vec::new();
+    while let Some(r) = reader.next_record() {
+        match r {
+            Ok(r) => out.push(r),
+            Err(e) => return (out, Some(e)),
+        }
+    }
+    (out, None)
+}
+
+#[test]
+fn records_round_trip() {
+    let records = sample_records();
+    let (bytes, _) = write(&records);
+    let reader = SessionReader::new(&bytes[..], "test.ergo").unwrap();
+    assert_eq!(reader.header.subject_id, 3);
+    assert_eq!(reader.header.sensor_layout.len(), 16);
+    let (back, err) = read_all(&bytes);
+    assert!(err.is_none(), "{err:?}");
+    assert_eq!(back, records);
+}
+
+#[test]
+fn truncation_anywhere_keeps_the_whole_records_before_it() {
+    let records = sample_records();
+    let (bytes, starts) = write(&records);
+    let header_end = starts[0] as usize;
+    let mut rng = common::rng(10);
+    for _ in 0..300 {
+        let cut = rng.gen_range(0..bytes.len());
+        let (back, err) = read_all(&bytes[..cut]);
+        if cut < header_end {
+            assert!(back.is_empty() && err.is_some(), "cut {cut}");
+            continue;
+        }
+        // Every record that ends before the cut is read; the next is reported.
+        let whole = starts.iter().enumerate().filter(|(i, &s)| {
+            let end = starts.get(i + 1).copied().unwrap_or(bytes.len() as u64);
+            s < end && end as usize <= cut
+        });
+        let whole = whole.count();
+        assert_eq!(back.len(), whole, "cut {cut}");
+        assert_eq!(&back[..], &records[..whole]);
+        if (cut as u64) == starts.get(whole).copied().unwrap_or(bytes.len() as u64) {
+            assert!(err.is_none(), "a cut at a record boundary is a clean end");
+        } else {
+            match err {
+                Some(SessionError::Record { record, offset, .. }) => {
+                    assert_eq!(record, whole as u64);
+                    assert_eq!(offset, starts[whole]);
+                }
+                other => panic!("cut {cut}: {other:?}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn flipped_bytes_are_caught_at_their_record() {
+    let records = sample_records();
+    let (bytes, starts) = write(&records);
+    let mut rng = common::rng(11);
+    for _ in 0..300 {
+        let mut bad = bytes.clone();
+        let at = rng.gen_range(starts[0] as usize..bad.len());
+        bad[at] ^= 1 << rng.gen_range(0..8);
+        let (back, err) = read_all(&bad);
+        // The record holding the flipped byte.
+        let hit = starts.iter().rposition(|&s| s as usize <= at).unwrap();
+        match err {
+            Some(SessionError::Record {
+                record,
+                offset,
+                message,
+                ..
+            }) => {
+                // A flipped length may make an earlier-looking record boundary; the
+                // reader never reads past the damage.
+                assert_eq!(record as usize, hit, "byte {at}: {message}");
+                assert_eq!(offset, starts[hit]);
+                assert_eq!(&back[..], &records[..hit]);
+            }
+            other => panic!("byte {at}: damage not reported: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn a_damaged_header_is_refused_with_a_reason() {
+    let (bytes, _) = write(&sample_records());
+    let mut bad = bytes.clone();
+    bad[0] = b'X';
+    assert!(matches!(read_all(&bad).1, Some(SessionError::NotASession { .. })));
+    let mut bad = bytes.clone();
+    bad[14] ^= 0xff;
+    let err = read_all(&bad).1.unwrap().to_string();
+    assert!(err.starts_with("test.ergo: header"), "{err}");
+}
