@@ -43,6 +43,12 @@ pub enum Command {
     /// The service: calibration, joint angles, filtering, Newton-Euler loads and L5/S1
     /// alerts for each subject, live over iceoryx2.
     Run(crate::service::RunArgs),
+    /// Record one subject's streams into a session file (.ergo).
+    Record(crate::session::record::RecordArgs),
+    /// Publish a session file's frames on the live services with their recorded timing.
+    Replay(crate::session::replay::ReplayArgs),
+    /// What a session file holds: header, duration, gaps, dropouts, load changes.
+    Inspect(crate::session::inspect::InspectArgs),
     /// Publish a control message (calibrate) or a hand load to the service.
     Send(crate::send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
@@ -202,6 +208,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Run(args) => crate::service::run(&args),
         Command::Evaluate(args) => crate::evaluate::run(&args),
         Command::Send(args) => crate::send::run(&args),
+        Command::Record(args) => crate::session::record::run(&args),
+        Command::Replay(args) => crate::session::replay::run(&args),
+        Command::Inspect(args) => crate::session::inspect::run(&args),
     }
 }
 

@@ -162,3 +162,142 @@ fn a_damaged_header_is_refused_with_a_reason() {
     let err = read_all(&bad).1.unwrap().to_string();
     assert!(err.starts_with("test.ergo: header"), "{err}");
 }
+
+mod live {
+    use std::process::Stdio;
+    use std::time::Duration;
+
+    use super::common::procs::{collect, ergostream, subscribed, wait_exit, wait_for, Prefix, Proc};
+    use ergostream_proto::LoadFrame;
+
+    fn sigterm(p: &Proc) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
+        }
+    }
+
+    /// Starts `run` for subject 7 and a loads subscriber; returns them with the
+    /// subscriber's output.
+    fn service(prefix: &Prefix) -> (Proc, Proc, std::sync::Arc<std::sync::Mutex<Vec<String>>>) {
+        let mut run = Proc(
+            ergostream(prefix, &["run", "--subject-id", "7"])
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        );
+        let log = collect(run.0.stderr.take().unwrap());
+        wait_for("the service", Duration::from_secs(20), || {
+            log.lock()
+                .unwrap()
+                .iter()
+                .any(|l| l.contains("waiting for a still N-pose"))
+        });
+        let mut sub = Proc(
+            ergostream(
+                prefix,
+                &["subscribe", "loads", "--subject", "7", "--format", "jsonl"],
+            )
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        );
+        let out = collect(sub.0.stdout.take().unwrap());
+        let err = collect(sub.0.stderr.take().unwrap());
+        wait_for("the loads subscriber", Duration::from_secs(20), || {
+            subscribed(&err)
+        });
+        (run, sub, out)
+    }
+
+    fn loads(out: &std::sync::Arc<std::sync::Mutex<Vec<String>>>) -> Vec<LoadFrame> {
+        out.lock()
+            .unwrap()
+            .iter()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    }
+
+    /// record → replay → run gives the loads the live run gave, bit for bit.
+    #[test]
+    fn a_replayed_recording_gives_the_live_loads() {
+        let prefix = Prefix::new("replay");
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("s.ergo");
+        let (mut run, mut sub, live_out) = service(&prefix);
+        let mut rec = Proc(
+            ergostream(
+                &prefix,
+                &["record", "--subject", "7", "--out", file.to_str().unwrap()],
+            )
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        );
+        let rec_err = collect(rec.0.stderr.take().unwrap());
+        wait_for("the recorder", Duration::from_secs(20), || subscribed(&rec_err));
+        let mut sim = Proc(
+            ergostream(
+                &prefix,
+                &[
+                    "simulate",
+                    "--first-subject",
+                    "7",
+                    "--task",
+                    "squat-asymmetric-close",
+                    "--count",
+                    "650",
+                    "--speed",
+                    "4",
+                ],
+            )
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+        );
+        assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+        std::thread::sleep(Duration::from_millis(300));
+        for p in [&rec, &sub, &run] {
+            sigterm(p);
+        }
+        assert!(
+            wait_exit(&mut rec, Duration::from_secs(10)).success(),
+            "{:?}",
+            rec_err.lock().unwrap()
+        );
+        assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+        assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+        let live = loads(&live_out);
+        assert!(live.len() > 350, "{} live outputs", live.len());
+
+        let inspect = ergostream(&prefix, &["inspect", file.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&inspect.stdout);
+        assert!(
+            inspect.status.success() && text.contains("truth frames") && text.contains("load changes: 3"),
+            "{text}"
+        );
+
+        let (mut run, mut sub, replay_out) = service(&prefix);
+        let mut replay = Proc(
+            ergostream(&prefix, &["replay", file.to_str().unwrap(), "--speed", "4"])
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        );
+        assert!(wait_exit(&mut replay, Duration::from_secs(30)).success());
+        std::thread::sleep(Duration::from_millis(300));
+        sigterm(&sub);
+        sigterm(&run);
+        assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+        assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+        let replayed = loads(&replay_out);
+        assert_eq!(replayed.len(), live.len());
+        for (a, b) in live.iter().zip(&replayed) {
+            assert_eq!(a.sequence, b.sequence);
+            assert_eq!(a, b, "sequence {}", a.sequence);
+        }
+    }
+}

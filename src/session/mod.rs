@@ -2,3 +2,6 @@
 //! inspect it.
 
 pub mod format;
+pub mod inspect;
+pub mod record;
+pub mod replay;
