@@ -96,6 +96,11 @@ fn coefficients_and_output_match_scipy() {
             assert!(e <= 1e-12, "sample {k}: {} vs scipy {}", v[0], want[k - 1]);
         }
     }
+    let mut zero_phase = x.clone();
+    ergostream::pipeline::filter::filtfilt(&butterworth_sos(6, 2.5, 100.0).unwrap(), &mut zero_phase);
+    let e = max_diff(zero_phase.iter().copied(), &reference["sosfiltfilt"]);
+    worst = worst.max(e);
+    assert!(e <= 1e-12, "filtfilt vs sosfiltfilt: {e:e}");
     eprintln!("largest difference from scipy: {worst:.2e}");
 }
 

@@ -23,4 +23,5 @@ sos = signal.butter(order, cutoff, fs=rate, output="sos")
 zi = signal.sosfilt_zi(sos) * x[0]
 y, _ = signal.sosfilt(sos, x, zi=zi)
 out["sosfilt"] = y.tolist()
+out["sosfiltfilt"] = signal.sosfiltfilt(sos, x, padtype=None).tolist()
 print(json.dumps(out))

@@ -86,6 +86,33 @@ pub fn butterworth_sos(order: usize, cutoff_hz: f64, rate_hz: f64) -> Result<Vec
         .collect())
 }
 
+/// Zero-phase filtering of a whole record: the cascade forward from the steady state
+/// of the first sample, then backward from the steady state of the last output (as
+/// scipy's `sosfiltfilt(..., padtype=None)`). No delay; the magnitude response is
+/// squared.
+pub fn filtfilt(sections: &[Section], x: &mut [f64]) {
+    let mut state = vec![[0.0; 2]; sections.len()];
+    for pass in 0..2 {
+        if pass == 1 {
+            x.reverse();
+        }
+        let Some(&first) = x.first() else { return };
+        prime_sections(sections, &mut state, first);
+        for v in x.iter_mut() {
+            let mut u = *v;
+            for (s, z) in sections.iter().zip(state.iter_mut()) {
+                let [b0, b1, b2, a1, a2] = *s;
+                let y = b0 * u + z[0];
+                z[0] = b1 * u - a1 * y + z[1];
+                z[1] = b2 * u - a2 * y;
+                u = y;
+            }
+            *v = u;
+        }
+    }
+    x.reverse();
+}
+
 /// Group delay at 0 Hz of a cascade of sections, samples.
 pub fn dc_group_delay(sections: &[Section]) -> f64 {
     sections

@@ -264,6 +264,17 @@ impl SubjectPipeline {
         self.load_pending += 1;
     }
 
+    /// The last frame's unfiltered base measurement: frame-0 acceleration minus gravity
+    /// at the foot sensor (m/s^2) and angular velocity (rad/s), frame 0.
+    pub fn base_raw(&self) -> [f64; 6] {
+        self.base_raw
+    }
+
+    /// Right-foot sensor position in frame 0, m.
+    pub fn foot_sensor_in_frame0(&self) -> Vector3<f64> {
+        self.foot_sensor_in_frame0
+    }
+
     /// Alert events raised by the last output.
     pub fn alerts(&self) -> impl Iterator<Item = &Alert> {
         self.alerts.iter().flatten()
