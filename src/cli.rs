@@ -47,6 +47,8 @@ pub enum Command {
     Record(crate::session::record::RecordArgs),
     /// Publish a session file's frames on the live services with their recorded timing.
     Replay(crate::session::replay::ReplayArgs),
+    /// The whole pipeline over a session file, in-process: CSV results and per-lift peaks.
+    Analyze(crate::session::analyze::AnalyzeArgs),
     /// What a session file holds: header, duration, gaps, dropouts, load changes.
     Inspect(crate::session::inspect::InspectArgs),
     /// Publish a control message (calibrate) or a hand load to the service.
@@ -135,6 +137,14 @@ pub enum SexArg {
 }
 
 impl BodyArgs {
+    /// The subject as a session header names it: `paper`, or `height=… mass=… sex=…`.
+    pub fn profile(&self) -> String {
+        match (self.height, self.mass, self.sex) {
+            (Some(h), Some(m), Some(s)) => format!("height={h} m mass={m} kg sex={s:?}").to_lowercase(),
+            _ => self.subject.clone().unwrap_or_else(|| "paper".into()),
+        }
+    }
+
     /// Loads the model file and fits it to the requested subject.
     pub fn build(&self) -> Result<Model> {
         let (mut file, label) = match &self.model {
@@ -211,6 +221,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Record(args) => crate::session::record::run(&args),
         Command::Replay(args) => crate::session::replay::run(&args),
         Command::Inspect(args) => crate::session::inspect::run(&args),
+        Command::Analyze(args) => crate::session::analyze::run(&args),
     }
 }
 

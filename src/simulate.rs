@@ -61,6 +61,10 @@ pub struct SimulateArgs {
     /// measuring the IPC latency alone).
     #[arg(long)]
     pub stamp_at_send: bool,
+    /// Write the session to this file (`.ergo`: IMU frames, truth, hand-load changes)
+    /// instead of publishing it; needs --count or --duration, one subject.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub ipc: IpcArgs,
     #[command(flatten)]
@@ -84,6 +88,7 @@ impl SimulateArgs {
             lead_in: 2.0,
             rate_hz: 100.0,
             stamp_at_send: false,
+            out: None,
             ipc: IpcArgs {
                 prefix: None,
                 iceoryx2_config: None,
@@ -176,7 +181,63 @@ impl Session {
     }
 }
 
+/// Writes a simulated session to `path` (sensor time from 1 s, nominal spacing).
+fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Result<()> {
+    use crate::session::format::{Header, Record, SessionWriter};
+    if args.subjects != 1 {
+        bail!("--out writes one subject's session; drop --subjects");
+    }
+    let mut session = Session::new(args)?;
+    let profile = args.body.profile();
+    let source = format!(
+        "ergostream simulate --task {} --noise {:?} --seed {}",
+        args.task, args.noise, args.seed
+    )
+    .to_lowercase();
+    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = SessionWriter::new(
+        std::io::BufWriter::new(file),
+        &Header::new(args.first_subject, &profile, &source),
+    )?;
+    let period_ns = (session.period_s * 1e9).round() as u64;
+    let mut last_load = f64::NAN;
+    for k in 0..frames {
+        let t_ns = 1_000_000_000 + k * period_ns;
+        let (frame, truth) = session.step(0, k, t_ns)?;
+        let truth = *truth;
+        if truth.hand_load_kg != last_load {
+            last_load = truth.hand_load_kg;
+            w.write(&Record::HandLoad(HandLoad {
+                timestamp_ns: t_ns,
+                subject_id: truth.subject_id,
+                reserved: 0,
+                kg: last_load,
+            }))?;
+        }
+        if let Some(f) = frame {
+            w.write(&Record::Imu(Box::new(f)))?;
+        }
+        w.write(&Record::Truth(Box::new(truth)))?;
+    }
+    w.flush()?;
+    eprintln!(
+        "{}: {frames} frames, {} records, {} bytes",
+        path.display(),
+        w.records,
+        w.bytes
+    );
+    Ok(())
+}
+
 pub fn run(args: &SimulateArgs) -> Result<()> {
+    if let Some(path) = &args.out {
+        let frames = match (args.count, args.duration) {
+            (Some(c), _) => c,
+            (None, Some(d)) => (d * args.rate_hz).round() as u64,
+            (None, None) => bail!("--out needs --count or --duration"),
+        };
+        return write_file(args, path, frames);
+    }
     let mut session = Session::new(args)?;
     let settings = args.ipc.settings()?;
     let node = settings.node(&format!("ergostream-simulate-{}", std::process::id()))?;

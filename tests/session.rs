@@ -301,3 +301,74 @@ mod live {
         }
     }
 }
+
+mod offline {
+    use std::process::Command;
+
+    fn ergostream(args: &[&str]) -> (bool, String, String) {
+        let o = Command::new(env!("CARGO_BIN_EXE_ergostream"))
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    }
+
+    fn rmse_percent(stdout: &str) -> f64 {
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with("against the session's truth"))
+            .expect(stdout);
+        let i = line.find("N m (").unwrap() + 5;
+        line[i..].split_whitespace().next().unwrap().parse().unwrap()
+    }
+
+    /// A simulated session written to a file analyses within #4's figures, both ways;
+    /// a truncated copy still analyses up to the damage.
+    #[test]
+    fn a_simulated_session_analyses_within_the_figures() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("stoop.ergo");
+        let f = file.to_str().unwrap();
+        let (ok, _, err) = ergostream(&[
+            "simulate",
+            "--task",
+            "stoop-asymmetric-close",
+            "--count",
+            "650",
+            "--out",
+            f,
+        ]);
+        assert!(ok, "{err}");
+        for mode in ["--offline", "--live"] {
+            let out = dir.path().join(mode.trim_start_matches('-'));
+            let (ok, stdout, err) = ergostream(&["analyze", f, mode, "--out", out.to_str().unwrap()]);
+            assert!(ok, "{err}");
+            let pct = rmse_percent(&stdout);
+            assert!(pct <= 5.0, "{mode}: extension RMSE {pct} % of the peak\n{stdout}");
+            let lifts = std::fs::read_to_string(out.join("lifts.csv")).unwrap();
+            assert_eq!(lifts.lines().count(), 2, "one lift: {lifts}");
+            let loads = std::fs::read_to_string(out.join("loads.csv")).unwrap();
+            assert!(loads.lines().count() > 500);
+            assert!(loads.lines().next().unwrap().contains("l5s1_extension"));
+        }
+        // Cut the file in the middle of a record.
+        let bytes = std::fs::read(&file).unwrap();
+        let cut = dir.path().join("cut.ergo");
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3 + 7]).unwrap();
+        let out = dir.path().join("cut");
+        let (ok, stdout, err) =
+            ergostream(&["analyze", cut.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(ok, "{err}");
+        assert!(
+            err.contains("cut short") && err.contains("records before it are valid"),
+            "{err}"
+        );
+        assert!(stdout.contains("frames"));
+        let (ok, stdout, _) = ergostream(&["inspect", cut.to_str().unwrap()]);
+        assert!(ok && stdout.contains("damaged: "), "{stdout}");
+    }
+}

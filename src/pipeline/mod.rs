@@ -67,6 +67,24 @@ pub fn filter_choice(name: &str) -> Option<FilterChoice> {
     FILTERS.iter().copied().find(|f| f.name == name)
 }
 
+/// The base boundary condition from the right-foot sensor: its acceleration minus
+/// gravity `acc_at_sensor` (m/s^2), angular velocity `w` (rad/s) and acceleration `wd`
+/// (rad/s^2), all in frame 0, with the sensor at `sensor_in_frame0` (m). The
+/// acceleration is moved from the sensor to the frame-0 origin.
+pub fn base_from_foot(
+    acc_at_sensor: Vector3<f64>,
+    w: Vector3<f64>,
+    wd: Vector3<f64>,
+    sensor_in_frame0: Vector3<f64>,
+) -> crate::dynamics::BaseMotion {
+    let p = sensor_in_frame0;
+    crate::dynamics::BaseMotion {
+        linear_acc_in_frame0: acc_at_sensor - wd.cross(&p) - w.cross(&w.cross(&p)),
+        angular_vel_in_frame0: w,
+        angular_acc_in_frame0: wd,
+    }
+}
+
 /// How the pipeline of one subject runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PipelineConfig {
@@ -418,14 +436,12 @@ impl SubjectPipeline {
             self.state.qdd.copy_from_slice(a);
         }
         let [bv, br, _] = &self.base_out;
-        let w = Vector3::new(bv[3], bv[4], bv[5]);
-        let wd = Vector3::new(br[3], br[4], br[5]);
-        let p = self.foot_sensor_in_frame0;
-        // The sensor point's acceleration, moved to the frame-0 origin.
-        let acc = Vector3::new(bv[0], bv[1], bv[2]) - wd.cross(&p) - w.cross(&w.cross(&p));
-        self.state.base.linear_acc_in_frame0 = acc;
-        self.state.base.angular_vel_in_frame0 = w;
-        self.state.base.angular_acc_in_frame0 = wd;
+        self.state.base = base_from_foot(
+            Vector3::new(bv[0], bv[1], bv[2]),
+            Vector3::new(bv[3], bv[4], bv[5]),
+            Vector3::new(br[3], br[4], br[5]),
+            self.foot_sensor_in_frame0,
+        );
         self.estimate_time_ns = frame.timestamp_ns.saturating_sub(self.delay_ns);
         while self.load_pending > 0 && self.load_schedule[0].0 <= self.estimate_time_ns {
             self.state.hand_load_kg = self.load_schedule[0].1;

@@ -1,6 +1,7 @@
 //! Recorded sessions: the `.ergo` file format and the commands that write, replay and
 //! inspect it.
 
+pub mod analyze;
 pub mod format;
 pub mod inspect;
 pub mod record;

@@ -1,0 +1,494 @@
+//! `ergostream analyze`: the whole pipeline over a session file, in-process, as fast
+//! as the machine goes.
+//!
+//! - `--live`: the live pipeline, frame by frame, as `run` would.
+//! - `--offline` (default): the whole recording is known, so the paper's filter runs
+//!   zero-phase (6th-order Butterworth at 2.5 Hz, forward and backward) on the raw
+//!   joint angles and the raw base signals; rates and accelerations are central
+//!   differences; nothing is delayed.
+//!
+//! Writes `joints.csv`, `loads.csv`, `alerts.csv` and `lifts.csv` into `--out` and
+//! prints the per-lift peaks (the paper's table 7 quantities). A lift is an episode
+//! with a hand load above zero (from the session's hand-load records), or without
+//! them, an episode of L5/S1 extension above the lift level.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use ergostream_proto::{ImuFrame, TruthFrame};
+use nalgebra::Vector3;
+
+use super::format::{open, Record};
+use crate::cli::BodyArgs;
+use crate::dynamics::{rnea, Data, State};
+use crate::ingest::FrameCheck;
+use crate::model::Model;
+use crate::pipeline::filter::{butterworth_sos, filtfilt};
+use crate::pipeline::loads::L5S1Outputs;
+use crate::pipeline::monitor::{Alert, Monitor, Phase};
+use crate::pipeline::{base_from_foot, Outcome, PipelineConfig, SubjectPipeline};
+
+#[derive(Debug, Clone, Args)]
+pub struct AnalyzeArgs {
+    /// Session file (`.ergo`).
+    pub file: PathBuf,
+    /// The live (causal) filter instead of the zero-phase one.
+    #[arg(long, conflicts_with = "offline")]
+    pub live: bool,
+    /// Zero-phase filtering of the paper's Butterworth (the default).
+    #[arg(long)]
+    pub offline: bool,
+    /// Output folder (default: next to the file, `<name>_analysis`).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub body: BodyArgs,
+}
+
+/// One analysed frame.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub sequence: u64,
+    /// Sequence number of the frame whose instant the values describe (the filter's
+    /// delay back from `sequence`).
+    pub described: u64,
+    /// Sensor time the values describe, ns.
+    pub time_ns: u64,
+    pub q: Vec<f64>,
+    pub hand_load_kg: f64,
+    pub named: Vec<f64>,
+    pub compression_n: f64,
+}
+
+/// Peaks of one lift.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lift {
+    pub start_ns: u64,
+    pub end_ns: u64,
+    /// Largest |value| over the lift: extension, lateral flexion, twist (N m),
+    /// compression (N).
+    pub peaks: [f64; 4],
+}
+
+/// What an analysis found.
+pub struct Analysis {
+    pub rows: Vec<Row>,
+    pub alerts: Vec<Alert>,
+    pub lifts: Vec<Lift>,
+    /// Frames through the pipeline per second of wall-clock time (excluding file
+    /// reading and writing).
+    pub frames_per_s: f64,
+    pub skipped: u64,
+    pub damage: Option<String>,
+    /// Against the session's truth records, where it has them: RMSE of L5/S1
+    /// extension, lateral flexion, twist (N m) and compression (N), the true peak
+    /// extension, and the frames compared.
+    pub truth_rmse: Option<([f64; 4], f64, usize)>,
+}
+
+/// What `analyze` reads from a session.
+pub struct Input {
+    pub frames: Vec<ImuFrame>,
+    /// Hand-load changes: (sensor time ns, kg).
+    pub loads: Vec<(u64, f64)>,
+    pub truth: Vec<TruthFrame>,
+    pub damage: Option<String>,
+}
+
+/// Reads a session's IMU frames, hand-load changes and truth.
+pub fn read(path: &Path) -> Result<Input> {
+    let mut reader = open(path)?;
+    let (mut frames, mut loads, mut truth, mut damage) = (Vec::new(), Vec::new(), Vec::new(), None);
+    while let Some(r) = reader.next_record() {
+        match r {
+            Ok(Record::Imu(f)) => frames.push(*f),
+            Ok(Record::HandLoad(h)) => loads.push((h.timestamp_ns, h.kg)),
+            Ok(Record::Truth(t)) => truth.push(*t),
+            Ok(_) => {}
+            Err(e) => {
+                damage = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(Input {
+        frames,
+        loads,
+        truth,
+        damage,
+    })
+}
+
+/// RMSE of the rows against the truth of the instant they describe.
+fn compare(model: &Model, rows: &[Row], truth: &[TruthFrame]) -> Result<Option<([f64; 4], f64, usize)>> {
+    let l5s1 = L5S1Outputs::find(model)?;
+    let by_sequence: ahash::AHashMap<u64, &TruthFrame> = truth.iter().map(|t| (t.sequence, t)).collect();
+    let mut state = State::new(model);
+    let mut data = Data::new(model);
+    let (mut sq, mut n, mut peak) = ([0.0; 4], 0usize, 0.0f64);
+    for r in rows {
+        let Some(t) = by_sequence.get(&r.described) else {
+            continue;
+        };
+        state.q.copy_from_slice(&t.q);
+        state.qd.copy_from_slice(&t.qd);
+        state.qdd.copy_from_slice(&t.qdd);
+        state.base.linear_acc_in_frame0 = t.base_acc_frame0.into();
+        state.hand_load_kg = t.hand_load_kg;
+        rnea(model, &mut data, &state)?;
+        let m = l5s1.moments(&data);
+        let want = [m[0], m[1], m[2], l5s1.compression(&data)];
+        let got = [
+            r.named[l5s1.moments[0]],
+            r.named[l5s1.moments[1]],
+            r.named[l5s1.moments[2]],
+            r.compression_n,
+        ];
+        for i in 0..4 {
+            sq[i] += (got[i] - want[i]).powi(2);
+        }
+        peak = peak.max(want[0]);
+        n += 1;
+    }
+    Ok((n > 0).then(|| (sq.map(|s| (s / n as f64).sqrt()), peak, n)))
+}
+
+/// Runs the analysis of the frames of a session.
+pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline: bool) -> Result<Analysis> {
+    let l5s1 = L5S1Outputs::find(model)?;
+    let mut pipeline = SubjectPipeline::new(model, PipelineConfig::default())?;
+    let mut check = FrameCheck::default();
+    let mut rows = Vec::with_capacity(frames.len());
+    let mut alerts = Vec::new();
+    let mut skipped = 0;
+    let mut next_load = 0;
+    // Offline: the raw series (frame time, q, base) of every calibrated frame.
+    let mut raw_t: Vec<(u64, u64)> = Vec::new();
+    let mut raw_q: Vec<Vec<f64>> = vec![Vec::new(); model.nv()];
+    let mut raw_base: Vec<Vec<f64>> = vec![Vec::new(); 6];
+    let mut filler: Vec<bool> = Vec::new();
+    let started = Instant::now();
+    for f in frames {
+        while next_load < loads.len() && loads[next_load].0 <= f.timestamp_ns {
+            pipeline.set_hand_load(loads[next_load].0, loads[next_load].1);
+            next_load += 1;
+        }
+        if f.sequence == 0 {
+            check.source_reset();
+            pipeline.source_reset();
+        }
+        if check.check(f).is_err() {
+            skipped += 1;
+            continue;
+        }
+        match pipeline.process(model, f)? {
+            Outcome::WaitingForNPose(..) | Outcome::Calibrated { .. } => continue,
+            _ => {}
+        }
+        if offline {
+            // Frames lost in gaps (up to a second) are filled by holding the previous
+            // sample, so the series stays uniformly sampled; fillers give no output.
+            if let Some(&(prev_seq, prev_t)) = raw_t.last() {
+                let gap = f.sequence.saturating_sub(prev_seq + 1).min(100);
+                let step = f.timestamp_ns.saturating_sub(prev_t) / (gap + 1);
+                for g in 0..gap {
+                    raw_t.push((prev_seq, prev_t + (g + 1) * step));
+                    filler.push(true);
+                    for series in raw_q.iter_mut().chain(raw_base.iter_mut()) {
+                        let last = *series.last().expect("a previous sample");
+                        series.push(last);
+                    }
+                }
+            }
+            raw_t.push((f.sequence, f.timestamp_ns));
+            filler.push(false);
+            for (series, v) in raw_q.iter_mut().zip(&pipeline.q_raw) {
+                series.push(*v);
+            }
+            for (series, v) in raw_base.iter_mut().zip(pipeline.base_raw()) {
+                series.push(v);
+            }
+        } else {
+            alerts.extend(pipeline.alerts().copied());
+            let delay_frames =
+                (pipeline.delay_ns as f64 * 1e-9 * PipelineConfig::default().rate_hz).round() as u64;
+            rows.push(Row {
+                sequence: f.sequence,
+                described: f.sequence.saturating_sub(delay_frames),
+                time_ns: pipeline.estimate_time_ns,
+                q: pipeline.state.q.clone(),
+                hand_load_kg: pipeline.state.hand_load_kg,
+                named: pipeline.data.named.clone(),
+                compression_n: pipeline.compression_n,
+            });
+        }
+    }
+    if offline && !raw_t.is_empty() {
+        let rate_hz = PipelineConfig::default().rate_hz;
+        let sos = butterworth_sos(6, 2.5, rate_hz)?;
+        for series in raw_q.iter_mut().chain(raw_base.iter_mut()) {
+            filtfilt(&sos, series);
+        }
+        let dt = 1.0 / rate_hz;
+        let n = raw_t.len();
+        let d = |s: &[f64], k: usize| -> (f64, f64) {
+            if n < 3 {
+                return (0.0, 0.0);
+            }
+            let k = k.clamp(1, n - 2);
+            (
+                (s[k + 1] - s[k - 1]) / (2.0 * dt),
+                (s[k + 1] - 2.0 * s[k] + s[k - 1]) / (dt * dt),
+            )
+        };
+        let mut state = State::new(model);
+        let mut data = Data::new(model);
+        let mut monitor = Monitor::new(PipelineConfig::default().limits);
+        let foot = pipeline.foot_sensor_in_frame0();
+        let mut load_at = 0;
+        let mut kg = 0.0;
+        for k in 0..n {
+            let (sequence, t) = raw_t[k];
+            for (v, series) in raw_q.iter().enumerate() {
+                state.q[v] = series[k];
+                (state.qd[v], state.qdd[v]) = d(series, k);
+            }
+            let b = |i: usize| raw_base[i][k];
+            let wd = Vector3::new(d(&raw_base[3], k).0, d(&raw_base[4], k).0, d(&raw_base[5], k).0);
+            state.base = base_from_foot(
+                Vector3::new(b(0), b(1), b(2)),
+                Vector3::new(b(3), b(4), b(5)),
+                wd,
+                foot,
+            );
+            while load_at < loads.len() && loads[load_at].0 <= t {
+                kg = loads[load_at].1;
+                load_at += 1;
+            }
+            state.hand_load_kg = kg;
+            rnea(model, &mut data, &state)?;
+            let m = l5s1.moments(&data);
+            let c = l5s1.compression(&data);
+            if filler[k] {
+                continue;
+            }
+            alerts.extend(monitor.push(t, sequence, [m[0], m[1], m[2], c]).copied());
+            rows.push(Row {
+                sequence,
+                described: sequence,
+                time_ns: t,
+                q: state.q.clone(),
+                hand_load_kg: kg,
+                named: data.named.clone(),
+                compression_n: c,
+            });
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let lifts = lifts(
+        &rows,
+        loads,
+        &l5s1,
+        PipelineConfig::default().limits.lift_extension_nm,
+    );
+    Ok(Analysis {
+        frames_per_s: frames.len() as f64 / elapsed.max(1e-9),
+        rows,
+        alerts,
+        lifts,
+        skipped,
+        damage: None,
+        truth_rmse: None,
+    })
+}
+
+/// Lifts: hand-load episodes if the session has them, else extension episodes.
+fn lifts(rows: &[Row], loads: &[(u64, f64)], l5s1: &L5S1Outputs, lift_nm: f64) -> Vec<Lift> {
+    let has_loads = loads.iter().any(|l| l.1 > 0.0);
+    let mut out = Vec::new();
+    let mut current: Option<Lift> = None;
+    for r in rows {
+        let ext = r.named[l5s1.moments[0]];
+        let on = if has_loads {
+            r.hand_load_kg > 0.0
+        } else if current.is_some() {
+            ext >= 0.5 * lift_nm
+        } else {
+            ext >= lift_nm
+        };
+        match (&mut current, on) {
+            (None, true) => {
+                current = Some(Lift {
+                    start_ns: r.time_ns,
+                    end_ns: r.time_ns,
+                    peaks: [0.0; 4],
+                })
+            }
+            (Some(l), false) => {
+                out.push(*l);
+                current = None;
+            }
+            _ => {}
+        }
+        if let Some(l) = &mut current {
+            l.end_ns = r.time_ns;
+            let v = [
+                r.named[l5s1.moments[0]],
+                r.named[l5s1.moments[1]],
+                r.named[l5s1.moments[2]],
+                r.compression_n,
+            ];
+            for (p, x) in l.peaks.iter_mut().zip(v) {
+                *p = p.max(x.abs());
+            }
+        }
+    }
+    out.extend(current);
+    out
+}
+
+fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = String>) -> Result<()> {
+    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{header}")?;
+    for r in rows {
+        writeln!(w, "{r}")?;
+    }
+    w.flush().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+pub fn run(args: &AnalyzeArgs) -> Result<()> {
+    let model = args.body.build()?;
+    let input = read(&args.file)?;
+    let frames = &input.frames;
+    if frames.is_empty() {
+        bail!("{}: no IMU frames", args.file.display());
+    }
+    if let Some(d) = &input.damage {
+        eprintln!("warning: {d}; analysing the records before it");
+    }
+    let offline = !args.live;
+    let mut a = analyze(&model, frames, &input.loads, offline)?;
+    a.damage = input.damage.clone();
+    a.truth_rmse = compare(&model, &a.rows, &input.truth)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args
+            .file
+            .file_stem()
+            .map_or("session".into(), |s| s.to_string_lossy().into_owned());
+        args.file.with_file_name(format!("{stem}_analysis"))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let t0 = a.rows.first().map_or(0, |r| r.time_ns);
+    let secs = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
+    let q_names: Vec<String> = model.variable_frames.iter().map(|f| format!("q_{f}")).collect();
+    write_csv(
+        &out.join("joints.csv"),
+        &format!("time_s,sequence,{}", q_names.join(",")),
+        a.rows.iter().map(|r| {
+            let q: Vec<String> = r.q.iter().map(|v| format!("{v:.6}")).collect();
+            format!("{:.3},{},{}", secs(r.time_ns), r.sequence, q.join(","))
+        }),
+    )?;
+    let out_names: Vec<&str> = model.outputs.iter().map(|o| o.name.as_str()).collect();
+    write_csv(
+        &out.join("loads.csv"),
+        &format!(
+            "time_s,sequence,hand_load_kg,{},l5s1_compression_n",
+            out_names.join(",")
+        ),
+        a.rows.iter().map(|r| {
+            let n: Vec<String> = r.named.iter().map(|v| format!("{v:.3}")).collect();
+            format!(
+                "{:.3},{},{:.2},{},{:.1}",
+                secs(r.time_ns),
+                r.sequence,
+                r.hand_load_kg,
+                n.join(","),
+                r.compression_n
+            )
+        }),
+    )?;
+    write_csv(
+        &out.join("alerts.csv"),
+        "phase,quantity,severity,level,start_s,end_s,peak,impulse",
+        a.alerts.iter().map(|e| {
+            format!(
+                "{},{},{:?},{},{:.3},{},{:.1},{:.1}",
+                if e.phase == Phase::Start { "start" } else { "end" },
+                e.quantity.name(),
+                e.severity,
+                e.level,
+                secs(e.start_ns),
+                if e.phase == Phase::End {
+                    format!("{:.3}", secs(e.end_ns))
+                } else {
+                    String::new()
+                },
+                e.peak,
+                e.impulse
+            )
+        }),
+    )?;
+    write_csv(
+        &out.join("lifts.csv"),
+        "lift,start_s,end_s,peak_extension_nm,peak_lateral_flexion_nm,peak_twist_nm,peak_compression_n",
+        a.lifts.iter().enumerate().map(|(i, l)| {
+            format!(
+                "{},{:.3},{:.3},{:.1},{:.1},{:.1},{:.0}",
+                i + 1,
+                secs(l.start_ns),
+                secs(l.end_ns),
+                l.peaks[0],
+                l.peaks[1],
+                l.peaks[2],
+                l.peaks[3]
+            )
+        }),
+    )?;
+    println!(
+        "{}: {} frames ({} skipped), {} filtering, {:.0} frames/s through the pipeline",
+        args.file.display(),
+        frames.len(),
+        a.skipped,
+        if offline {
+            "zero-phase (paper, 2.5 Hz)"
+        } else {
+            "live"
+        },
+        a.frames_per_s
+    );
+    println!(
+        "{:>4} {:>9} {:>9} {:>14} {:>14} {:>10} {:>14}",
+        "lift", "start s", "end s", "extension N m", "lateral N m", "twist N m", "compression N"
+    );
+    for (i, l) in a.lifts.iter().enumerate() {
+        println!(
+            "{:>4} {:>9.2} {:>9.2} {:>14.1} {:>14.1} {:>10.1} {:>14.0}",
+            i + 1,
+            secs(l.start_ns),
+            secs(l.end_ns),
+            l.peaks[0],
+            l.peaks[1],
+            l.peaks[2],
+            l.peaks[3]
+        );
+    }
+    if let Some((rmse, peak, n)) = a.truth_rmse {
+        println!(
+            "against the session's truth ({n} frames): RMSE extension {:.2} N m ({:.2} % of the true peak {peak:.1}), lateral flexion {:.2}, twist {:.2} N m, compression {:.0} N",
+            rmse[0],
+            100.0 * rmse[0] / peak.max(1e-9),
+            rmse[1],
+            rmse[2],
+            rmse[3]
+        );
+    }
+    let starts = a.alerts.iter().filter(|e| e.phase == Phase::Start).count();
+    println!("{starts} alerts; results in {}", out.display());
+    Ok(())
+}
