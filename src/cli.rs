@@ -216,12 +216,30 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(args) => crate::simulate::run(&args),
         Command::Subscribe(args) => crate::subscribe::run(&args),
         Command::Run(args) => crate::service::run(&args),
-        Command::Evaluate(args) => crate::evaluate::run(&args),
+        Command::Evaluate(args) => {
+            quiet_on_closed_pipe();
+            crate::evaluate::run(&args)
+        }
         Command::Send(args) => crate::send::run(&args),
         Command::Record(args) => crate::session::record::run(&args),
         Command::Replay(args) => crate::session::replay::run(&args),
-        Command::Inspect(args) => crate::session::inspect::run(&args),
-        Command::Analyze(args) => crate::session::analyze::run(&args),
+        Command::Inspect(args) => {
+            quiet_on_closed_pipe();
+            crate::session::inspect::run(&args)
+        }
+        Command::Analyze(args) => {
+            quiet_on_closed_pipe();
+            crate::session::analyze::run(&args)
+        }
+    }
+}
+
+/// Report commands end quietly when their reader goes away (`| head`), as Unix tools
+/// do. Not for the IPC commands: iceoryx2's sockets must not raise SIGPIPE there.
+fn quiet_on_closed_pipe() {
+    // SAFETY: restores the default disposition of one signal before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -193,6 +193,9 @@ pub struct SubjectPipeline {
     frames_since_reset: u64,
     warm_frames: u64,
     filled_in_window: u64,
+    /// Stop after the raw angles, rates and base signals (offline analysis filters
+    /// them itself).
+    raw_only: bool,
     /// Pending hand-load changes (sensor time ns, kg), applied when the estimate time
     /// reaches them.
     load_schedule: [(u64, f64); 8],
@@ -258,10 +261,20 @@ impl SubjectPipeline {
             frames_since_reset: 0,
             warm_frames: (2.0 * delay_samples).ceil() as u64 + 1,
             filled_in_window: 0,
+            raw_only: false,
             load_schedule: [(0, 0.0); 8],
             load_pending: 0,
             config,
         })
+    }
+
+    /// A pipeline that stops each frame after calibration, the raw joint angles, the
+    /// gyroscope rates and the raw base signals ([`Self::q_raw`], [`Self::qd_raw`],
+    /// [`Self::base_raw`]): for offline analysis, which filters whole recordings.
+    pub fn raw_only(mut self) -> Self {
+        self.raw_only = true;
+        self.config.filter.rates_from_gyro = true;
+        self
     }
 
     /// Calibrate again at the next still N-pose (the current calibration stays in use
@@ -358,6 +371,7 @@ impl SubjectPipeline {
         let mut flags = 0;
         // Sequence gaps: bridge short ones by holding the last sample.
         match self.last {
+            _ if self.raw_only => {}
             None => self.restart_filters(),
             Some((seq, _)) => {
                 let gap = frame.sequence.saturating_sub(seq + 1);
@@ -413,6 +427,11 @@ impl SubjectPipeline {
             let a = r0.transpose() * (free + Vector3::new(0.0, 0.0, STANDARD_GRAVITY));
             let w = r0.transpose() * self.world_omega[0];
             self.base_raw = [a.x, a.y, a.z, w.x, w.y, w.z];
+        }
+        if self.raw_only {
+            self.flags = flags;
+            self.estimate_time_ns = frame.timestamp_ns;
+            return Ok(Outcome::Output);
         }
         self.push_filters();
         self.frames_since_reset += 1;

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use ergostream_proto::{ImuFrame, TruthFrame};
+use ergostream_proto::{ImuFrame, TruthFrame, N_JOINT_VARIABLES, N_NAMED_OUTPUTS};
 use nalgebra::Vector3;
 
 use super::format::{open, Record};
@@ -57,9 +57,9 @@ pub struct Row {
     pub described: u64,
     /// Sensor time the values describe, ns.
     pub time_ns: u64,
-    pub q: Vec<f64>,
+    pub q: [f64; N_JOINT_VARIABLES],
     pub hand_load_kg: f64,
-    pub named: Vec<f64>,
+    pub named: [f64; N_NAMED_OUTPUTS],
     pub compression_n: f64,
 }
 
@@ -160,6 +160,9 @@ fn compare(model: &Model, rows: &[Row], truth: &[TruthFrame]) -> Result<Option<(
 pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline: bool) -> Result<Analysis> {
     let l5s1 = L5S1Outputs::find(model)?;
     let mut pipeline = SubjectPipeline::new(model, PipelineConfig::default())?;
+    if offline {
+        pipeline = pipeline.raw_only();
+    }
     let mut check = FrameCheck::default();
     let mut rows = Vec::with_capacity(frames.len());
     let mut alerts = Vec::new();
@@ -219,9 +222,9 @@ pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline
                 sequence: f.sequence,
                 described: f.sequence.saturating_sub(delay_frames),
                 time_ns: pipeline.estimate_time_ns,
-                q: pipeline.state.q.clone(),
+                q: to_array(&pipeline.state.q),
                 hand_load_kg: pipeline.state.hand_load_kg,
-                named: pipeline.data.named.clone(),
+                named: to_array(&pipeline.data.named),
                 compression_n: pipeline.compression_n,
             });
         }
@@ -280,9 +283,9 @@ pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline
                 sequence,
                 described: sequence,
                 time_ns: t,
-                q: state.q.clone(),
+                q: to_array(&state.q),
                 hand_load_kg: kg,
-                named: data.named.clone(),
+                named: to_array(&data.named),
                 compression_n: c,
             });
         }
@@ -303,6 +306,11 @@ pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline
         damage: None,
         truth_rmse: None,
     })
+}
+
+/// The pipeline checked the model's sizes against the wire format's.
+fn to_array<const N: usize>(v: &[f64]) -> [f64; N] {
+    std::array::from_fn(|i| v[i])
 }
 
 /// Lifts: hand-load episodes if the session has them, else extension episodes.
