@@ -1,0 +1,172 @@
+//! Sessions across processes: record a live run, replay it into a fresh service, get
+//! the same loads. Its own test binary, so no other test competes for the CPU while
+//! its subscribers keep up with the stream.
+
+mod common;
+
+use std::process::Stdio;
+use std::time::Duration;
+
+use common::procs::{collect, ergostream, subscribed, wait_exit, wait_for, Prefix, Proc};
+use ergostream_proto::LoadFrame;
+
+fn sigterm(p: &Proc) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
+    }
+}
+
+/// Starts `run` for subject 7 and a loads subscriber; returns them with the
+/// subscriber's output.
+fn service(prefix: &Prefix) -> (Proc, Proc, std::sync::Arc<std::sync::Mutex<Vec<String>>>) {
+    let mut run = Proc(
+        ergostream(prefix, &["run", "--subject-id", "7"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let log = collect(run.0.stderr.take().unwrap());
+    wait_for("the service", Duration::from_secs(20), || {
+        log.lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("waiting for a still N-pose"))
+    });
+    let mut sub = Proc(
+        ergostream(
+            prefix,
+            &["subscribe", "loads", "--subject", "7", "--format", "jsonl"],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let out = collect(sub.0.stdout.take().unwrap());
+    let err = collect(sub.0.stderr.take().unwrap());
+    wait_for("the loads subscriber", Duration::from_secs(20), || {
+        subscribed(&err)
+    });
+    (run, sub, out)
+}
+
+fn loads(out: &std::sync::Arc<std::sync::Mutex<Vec<String>>>) -> Vec<LoadFrame> {
+    out.lock()
+        .unwrap()
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A device that is full: a clear error, no panic.
+#[test]
+fn recording_to_a_full_device_fails_clearly() {
+    let prefix = Prefix::new("full");
+    let out = ergostream(
+        &prefix,
+        &["record", "--subject", "7", "--out", "/dev/full", "--count", "1"],
+    )
+    .output()
+    .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("/dev/full") && err.contains("No space left on device"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// record → replay → run gives the loads the live run gave, bit for bit.
+#[test]
+fn a_replayed_recording_gives_the_live_loads() {
+    let prefix = Prefix::new("replay");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("s.ergo");
+    let (mut run, mut sub, live_out) = service(&prefix);
+    let mut rec = Proc(
+        ergostream(
+            &prefix,
+            &["record", "--subject", "7", "--out", file.to_str().unwrap()],
+        )
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let rec_err = collect(rec.0.stderr.take().unwrap());
+    wait_for("the recorder", Duration::from_secs(20), || subscribed(&rec_err));
+    let mut sim = Proc(
+        ergostream(
+            &prefix,
+            &[
+                "simulate",
+                "--first-subject",
+                "7",
+                "--task",
+                "squat-asymmetric-close",
+                "--count",
+                "650",
+                "--speed",
+                "1",
+            ],
+        )
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap(),
+    );
+    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    std::thread::sleep(Duration::from_millis(300));
+    for p in [&rec, &sub, &run] {
+        sigterm(p);
+    }
+    assert!(
+        wait_exit(&mut rec, Duration::from_secs(10)).success(),
+        "{:?}",
+        rec_err.lock().unwrap()
+    );
+    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+    let live = loads(&live_out);
+    assert!(live.len() > 350, "{} live outputs", live.len());
+
+    let inspect = ergostream(&prefix, &["inspect", file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&inspect.stdout);
+    assert!(
+        inspect.status.success() && text.contains("truth frames") && text.contains("load changes: 3"),
+        "{text}"
+    );
+
+    let (mut run, mut sub, replay_out) = service(&prefix);
+    let mut replay = Proc(
+        ergostream(&prefix, &["replay", file.to_str().unwrap(), "--speed", "1"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    assert!(wait_exit(&mut replay, Duration::from_secs(30)).success());
+    std::thread::sleep(Duration::from_millis(300));
+    sigterm(&sub);
+    sigterm(&run);
+    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+    let replayed = loads(&replay_out);
+    // A subscriber starved of CPU may lose frames from its 64-frame buffer (it sees
+    // the gap); the service's loads for every frame both runs delivered must agree.
+    let by_seq: std::collections::HashMap<u64, &LoadFrame> = live.iter().map(|f| (f.sequence, f)).collect();
+    let mut matched = 0;
+    for b in &replayed {
+        if let Some(a) = by_seq.get(&b.sequence) {
+            assert_eq!(*a, b, "sequence {}", b.sequence);
+            matched += 1;
+        }
+    }
+    assert!(
+        matched >= 500,
+        "{matched} frames in both runs ({} live, {} replayed)",
+        live.len(),
+        replayed.len()
+    );
+}
