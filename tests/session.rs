@@ -233,3 +233,108 @@ mod offline {
         assert!(ok && stdout.contains("damaged: "), "{stdout}");
     }
 }
+
+mod opensense {
+    use ergostream::session::opensim::{parse_map, read_orientations, write_orientations, World};
+    use ergostream_proto::{ImuFrame, SensorSite};
+
+    fn frames() -> Vec<ImuFrame> {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct W {
+            #[command(flatten)]
+            a: ergostream::simulate::SimulateArgs,
+        }
+        let args = W::parse_from(["s", "--task", "squat-asymmetric-close", "--noise", "typical"]).a;
+        let mut s = ergostream::simulate::Session::new(&args).unwrap();
+        (0..400u64)
+            .filter_map(|k| s.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap().0)
+            .collect()
+    }
+
+    /// Export then import gives the same frames (orientations to 1e-6, gaps and
+    /// missing samples kept), in either world convention.
+    #[test]
+    fn orientation_tables_round_trip() {
+        let original = frames();
+        for world in [World::YUp, World::ZUp] {
+            let mut text = Vec::new();
+            write_orientations(&original, 100.0, world, &mut text).unwrap();
+            let text = String::from_utf8(text).unwrap();
+            let (back, ignored) = read_orientations(&text, "t.sto", world, &[], 1).unwrap();
+            assert!(ignored.is_empty());
+            assert_eq!(back.len(), original.len());
+            let mut worst = 0.0f64;
+            let (a0, b0) = (&original[0], &back[0]);
+            for (a, b) in original.iter().zip(&back) {
+                // Times and sequence numbers relative to the first frame.
+                assert_eq!(a.sequence - a0.sequence, b.sequence - b0.sequence);
+                let (ta, tb) = (a.timestamp_ns - a0.timestamp_ns, b.timestamp_ns - b0.timestamp_ns);
+                assert!(ta.abs_diff(tb) <= 1, "{ta} vs {tb}");
+                assert_eq!(a.valid_mask, b.valid_mask);
+                for i in 0..16 {
+                    if a.valid_mask & (1 << i) == 0 {
+                        continue;
+                    }
+                    let (p, q) = (a.samples[i].orientation_wxyz, b.samples[i].orientation_wxyz);
+                    let same: f32 = (0..4).map(|k| (p[k] - q[k]).abs()).fold(0.0, f32::max);
+                    let flipped: f32 = (0..4).map(|k| (p[k] + q[k]).abs()).fold(0.0, f32::max);
+                    worst = worst.max(same.min(flipped) as f64);
+                }
+            }
+            assert!(worst <= 1e-6, "{world:?}: {worst:e}");
+        }
+    }
+
+    #[test]
+    fn bad_tables_name_line_and_column() {
+        let good = "DataRate=100\nendheader\ntime\tpelvis_imu\ttorso_imu\n0.00\t1,0,0,0\t1,0,0,0\n";
+        assert!(read_orientations(good, "t.sto", World::YUp, &[], 1).is_ok());
+        let cases = [
+            (
+                "time\tpelvis_imu\n0.00\t1,0,0,0\n",
+                "t.sto:1: header: no `endheader` line",
+            ),
+            (
+                "endheader\ntime\tpelvis_imu\n0.00\t1,0,0\n",
+                "t.sto:3: pelvis_imu: `1,0,0` has 3 numbers, not 4",
+            ),
+            (
+                "endheader\ntime\tpelvis_imu\n0.00\t2,0,0,0\n",
+                "t.sto:3: pelvis_imu: quaternion norm 2 is not 1",
+            ),
+            (
+                "endheader\ntime\tpelvis_imu\nzero\t1,0,0,0\n",
+                "t.sto:3: time: `zero` is not a number",
+            ),
+            (
+                "endheader\ntime\tpelvis_imu\n0.00\t1,0,0,0\t1\n",
+                "t.sto:3: row: 3 cells for 2 columns",
+            ),
+            (
+                "endheader\ntime\tpelvis_imu\n0.01\t1,0,0,0\n0.00\t1,0,0,0\n",
+                "t.sto:4: time: 0 does not follow 0.01",
+            ),
+            (
+                "endheader\nt\tpelvis_imu\n",
+                "t.sto:2: t: the first column must be `time`",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = read_orientations(text, "t.sto", World::YUp, &[], 1)
+                .unwrap_err()
+                .to_string();
+            assert_eq!(e, want);
+        }
+        // A mapped column name, and an unknown one that is ignored and listed.
+        let map = parse_map("back_sensor = t3  # our T3\n", "m.txt").unwrap();
+        let text = "endheader\ntime\tback_sensor\twrist_x\n0.00\t1,0,0,0\t1,0,0,0\n";
+        let (f, ignored) = read_orientations(text, "t.sto", World::ZUp, &map, 1).unwrap();
+        assert_eq!(f[0].valid_mask, 1 << SensorSite::T3 as u32);
+        assert_eq!(ignored, vec!["wrist_x".to_string()]);
+        assert_eq!(
+            parse_map("x = elbow\n", "m.txt").unwrap_err().to_string(),
+            "m.txt:1: x: unknown sensor `elbow`"
+        );
+    }
+}

@@ -4,5 +4,6 @@
 pub mod analyze;
 pub mod format;
 pub mod inspect;
+pub mod opensim;
 pub mod record;
 pub mod replay;
