@@ -45,7 +45,7 @@ pub enum World {
 
 impl World {
     /// `file_R_ours`.
-    fn from_ours(self) -> UnitQuaternion<f64> {
+    fn file_from_ours(self) -> UnitQuaternion<f64> {
         match self {
             World::ZUp => UnitQuaternion::identity(),
             World::YUp => UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2),
@@ -78,7 +78,7 @@ pub fn write_orientations(
     let names: Vec<&str> = SensorSite::ALL.iter().map(|s| opensense_name(*s)).collect();
     writeln!(out, "time\t{}", names.join("\t"))?;
     let t0 = frames.first().map_or(0, |f| f.timestamp_ns);
-    let rot = world.from_ours();
+    let rot = world.file_from_ours();
     for f in frames {
         write!(out, "{:.9}", f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9)?;
         for (i, s) in f.samples.iter().enumerate() {
@@ -192,7 +192,7 @@ pub fn read_orientations(
         }
         sites.push(site);
     }
-    let to_ours = world.from_ours().inverse();
+    let to_ours = world.file_from_ours().inverse();
     let mut frames = Vec::new();
     let mut last_t = f64::NEG_INFINITY;
     for (i, l) in lines {
