@@ -215,6 +215,11 @@ mod offline {
             let loads = std::fs::read_to_string(out.join("loads.csv")).unwrap();
             assert!(loads.lines().count() > 500);
             assert!(loads.lines().next().unwrap().contains("l5s1_extension"));
+            let mot = std::fs::read_to_string(out.join("joints.mot")).unwrap();
+            let header: Vec<&str> = mot.lines().take_while(|l| *l != "endheader").collect();
+            assert!(header.contains(&"inDegrees=yes"));
+            let rows = mot.lines().skip_while(|l| *l != "endheader").skip(2).count();
+            assert_eq!(format!("nRows={rows}"), header[2]);
         }
         // Cut the file in the middle of a record.
         let bytes = std::fs::read(&file).unwrap();

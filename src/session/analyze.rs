@@ -7,7 +7,8 @@
 //!   joint angles and the raw base signals; rates and accelerations are central
 //!   differences; nothing is delayed.
 //!
-//! Writes `joints.csv`, `loads.csv`, `alerts.csv` and `lifts.csv` into `--out` and
+//! Writes `joints.csv`, `loads.csv`, `alerts.csv`, `lifts.csv` and the OpenSim files
+//! `joints.mot` (angles in degrees) and `loads.sto` into `--out` and
 //! prints the per-lift peaks (the paper's table 7 quantities). A lift is an episode
 //! with a hand load above zero (from the session's hand-load records), or without
 //! them, an episode of L5/S1 extension above the lift level.
@@ -358,6 +359,7 @@ fn lifts(rows: &[Row], loads: &[(u64, f64)], l5s1: &L5S1Outputs, lift_nm: f64) -
     out
 }
 
+/// Writes `header` and one line per row (CSV, or OpenSim storage with its header).
 fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = String>) -> Result<()> {
     let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
@@ -440,6 +442,33 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
                 e.peak,
                 e.impulse
             )
+        }),
+    )?;
+    // OpenSim storage files: joint angles (.mot, degrees) and named joint loads (.sto).
+    write_csv(
+        &out.join("joints.mot"),
+        &format!(
+            "joints\nversion=1\nnRows={}\nnColumns={}\ninDegrees=yes\nendheader\ntime\t{}",
+            a.rows.len(),
+            q_names.len() + 1,
+            q_names.join("\t")
+        ),
+        a.rows.iter().map(|r| {
+            let q: Vec<String> = r.q.iter().map(|v| format!("{:.6}", v.to_degrees())).collect();
+            format!("{:.6}\t{}", secs(r.time_ns), q.join("\t"))
+        }),
+    )?;
+    write_csv(
+        &out.join("loads.sto"),
+        &format!(
+            "loads\nversion=1\nnRows={}\nnColumns={}\ninDegrees=no\nendheader\ntime\t{}\tl5s1_compression_n",
+            a.rows.len(),
+            out_names.len() + 2,
+            out_names.join("\t")
+        ),
+        a.rows.iter().map(|r| {
+            let n: Vec<String> = r.named.iter().map(|v| format!("{v:.6}")).collect();
+            format!("{:.6}\t{}\t{:.3}", secs(r.time_ns), n.join("\t"), r.compression_n)
         }),
     )?;
     write_csv(
