@@ -65,6 +65,9 @@ pub struct SimulateArgs {
     /// instead of publishing it; needs --count or --duration, one subject.
     #[arg(long, value_name = "FILE")]
     pub out: Option<std::path::PathBuf>,
+    /// With --out: keep the truth of every N-th frame only (smaller files).
+    #[arg(long, default_value_t = 1, requires = "out")]
+    pub truth_every: u64,
     #[command(flatten)]
     pub ipc: IpcArgs,
     #[command(flatten)]
@@ -89,6 +92,7 @@ impl SimulateArgs {
             rate_hz: 100.0,
             stamp_at_send: false,
             out: None,
+            truth_every: 1,
             ipc: IpcArgs {
                 prefix: None,
                 iceoryx2_config: None,
@@ -217,7 +221,9 @@ fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Resul
         if let Some(f) = frame {
             w.write(&Record::Imu(Box::new(f)))?;
         }
-        w.write(&Record::Truth(Box::new(truth)))?;
+        if k.is_multiple_of(args.truth_every.max(1)) {
+            w.write(&Record::Truth(Box::new(truth)))?;
+        }
     }
     w.flush()?;
     eprintln!(

@@ -187,6 +187,45 @@ mod offline {
         line[i..].split_whitespace().next().unwrap().parse().unwrap()
     }
 
+    /// The shipped sessions analyse from the repository, both ways, within the
+    /// accuracy figures of the live pipeline (extension RMSE within 5 % of the peak).
+    #[test]
+    fn the_shipped_sessions_analyse_within_the_figures() {
+        let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("replay_data");
+        let dir = tempfile::tempdir().unwrap();
+        for task in ergostream::sim::tasks::PAPER_TASKS {
+            let f = data.join(format!("{task}.ergo"));
+            assert!(std::fs::metadata(&f).unwrap().len() < 1_000_000);
+            for mode in ["--offline", "--live"] {
+                let out = dir.path().join(format!("{task}{mode}"));
+                let (ok, stdout, err) = ergostream(&[
+                    "analyze",
+                    f.to_str().unwrap(),
+                    mode,
+                    "--out",
+                    out.to_str().unwrap(),
+                ]);
+                assert!(ok, "{err}");
+                let pct = rmse_percent(&stdout);
+                assert!(pct <= 5.0, "{task} {mode}: {pct} %\n{stdout}");
+            }
+        }
+        let (ok, stdout, _) = ergostream(&["inspect", data.join("truncated.ergo").to_str().unwrap()]);
+        assert!(
+            ok && stdout.contains("damaged: ") && stdout.contains("record 124 at byte 99880"),
+            "{stdout}"
+        );
+        let out = dir.path().join("stand");
+        let (ok, stdout, err) = ergostream(&[
+            "analyze",
+            data.join("stand.ergo").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        assert!(stdout.contains("0 alerts"), "{stdout}");
+    }
+
     /// A simulated session written to a file analyses within #4's figures, both ways;
     /// a truncated copy still analyses up to the damage.
     #[test]

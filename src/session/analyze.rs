@@ -516,13 +516,14 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         );
     }
     if let Some((rmse, peak, n)) = a.truth_rmse {
+        let share = if peak >= 1.0 {
+            format!("{:.2} % of the true peak {peak:.1}", 100.0 * rmse[0] / peak)
+        } else {
+            "true peak below 1 N m".to_string()
+        };
         println!(
-            "against the session's truth ({n} frames): RMSE extension {:.2} N m ({:.2} % of the true peak {peak:.1}), lateral flexion {:.2}, twist {:.2} N m, compression {:.0} N",
-            rmse[0],
-            100.0 * rmse[0] / peak.max(1e-9),
-            rmse[1],
-            rmse[2],
-            rmse[3]
+            "against the session's truth ({n} frames): RMSE extension {:.2} N m ({share}), lateral flexion {:.2}, twist {:.2} N m, compression {:.0} N",
+            rmse[0], rmse[1], rmse[2], rmse[3]
         );
     }
     let starts = a.alerts.iter().filter(|e| e.phase == Phase::Start).count();
