@@ -201,7 +201,7 @@ fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Resul
     let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = SessionWriter::new(
         std::io::BufWriter::new(file),
-        &Header::new(args.first_subject, &profile, &source),
+        &Header::new(args.first_subject, &profile, &source, args.rate_hz),
     )?;
     let period_ns = (session.period_s * 1e9).round() as u64;
     let mut last_load = f64::NAN;
@@ -238,7 +238,8 @@ fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Resul
 pub fn run(args: &SimulateArgs) -> Result<()> {
     if let Some(path) = &args.out {
         let frames = match (args.count, args.duration) {
-            (Some(c), _) => c,
+            (Some(c), Some(d)) => c.min((d * args.rate_hz).round() as u64),
+            (Some(c), None) => c,
             (None, Some(d)) => (d * args.rate_hz).round() as u64,
             (None, None) => bail!("--out needs --count or --duration"),
         };

@@ -48,7 +48,7 @@ fn sample_records() -> Vec<Record> {
 }
 
 fn write(records: &[Record]) -> (Vec<u8>, Vec<u64>) {
-    let header = Header::new(3, "paper", "test");
+    let header = Header::new(3, "paper", "test", 100.0);
     let mut w = SessionWriter::new(Vec::new(), &header).unwrap();
     // Offsets at which each record starts.
     let mut starts = Vec::new();
@@ -305,8 +305,10 @@ mod opensense {
             let mut text = Vec::new();
             write_orientations(&original, 100.0, world, &mut text).unwrap();
             let text = String::from_utf8(text).unwrap();
-            let (back, ignored) = read_orientations(&text, "t.sto", world, &[], 1).unwrap();
-            assert!(ignored.is_empty());
+            let imported = read_orientations(&text, "t.sto", world, &[], 1).unwrap();
+            assert!(imported.ignored.is_empty() && imported.duplicate_rows == 0);
+            assert_eq!(imported.rate_hz, 100.0);
+            let back = imported.frames;
             assert_eq!(back.len(), original.len());
             let mut worst = 0.0f64;
             let (a0, b0) = (&original[0], &back[0]);
@@ -373,9 +375,9 @@ mod opensense {
         // A mapped column name, and an unknown one that is ignored and listed.
         let map = parse_map("back_sensor = t3  # our T3\n", "m.txt").unwrap();
         let text = "endheader\ntime\tback_sensor\twrist_x\n0.00\t1,0,0,0\t1,0,0,0\n";
-        let (f, ignored) = read_orientations(text, "t.sto", World::ZUp, &map, 1).unwrap();
-        assert_eq!(f[0].valid_mask, 1 << SensorSite::T3 as u32);
-        assert_eq!(ignored, vec!["wrist_x".to_string()]);
+        let imported = read_orientations(text, "t.sto", World::ZUp, &map, 1).unwrap();
+        assert_eq!(imported.frames[0].valid_mask, 1 << SensorSite::T3 as u32);
+        assert_eq!(imported.ignored, vec!["wrist_x".to_string()]);
         assert_eq!(
             parse_map("x = elbow\n", "m.txt").unwrap_err().to_string(),
             "m.txt:1: x: unknown sensor `elbow`"

@@ -58,6 +58,8 @@ pub struct Row {
     pub described: u64,
     /// Sensor time the values describe, ns.
     pub time_ns: u64,
+    /// `ergostream_proto::flags` of the output (live analysis).
+    pub flags: u32,
     pub q: [f64; N_JOINT_VARIABLES],
     pub hand_load_kg: f64,
     pub named: [f64; N_NAMED_OUTPUTS],
@@ -93,6 +95,8 @@ pub struct Analysis {
 /// What `analyze` reads from a session.
 pub struct Input {
     pub frames: Vec<ImuFrame>,
+    /// The session's nominal frame rate, Hz.
+    pub rate_hz: f64,
     /// Hand-load changes: (sensor time ns, kg).
     pub loads: Vec<(u64, f64)>,
     pub truth: Vec<TruthFrame>,
@@ -106,7 +110,10 @@ pub fn read(path: &Path) -> Result<Input> {
     while let Some(r) = reader.next_record() {
         match r {
             Ok(Record::Imu(f)) => frames.push(*f),
-            Ok(Record::HandLoad(h)) => loads.push((h.timestamp_ns, h.kg)),
+            Ok(Record::HandLoad(h)) if h.kg.is_finite() && h.kg >= 0.0 => loads.push((h.timestamp_ns, h.kg)),
+            Ok(Record::HandLoad(h)) => {
+                tracing::warn!(kg = h.kg, "hand load ignored: not a non-negative mass")
+            }
             Ok(Record::Truth(t)) => truth.push(*t),
             Ok(_) => {}
             Err(e) => {
@@ -116,6 +123,7 @@ pub fn read(path: &Path) -> Result<Input> {
         }
     }
     Ok(Input {
+        rate_hz: reader.header.rate_hz,
         frames,
         loads,
         truth,
@@ -157,87 +165,58 @@ fn compare(model: &Model, rows: &[Row], truth: &[TruthFrame]) -> Result<Option<(
     Ok((n > 0).then(|| (sq.map(|s| (s / n as f64).sqrt()), peak, n)))
 }
 
-/// Runs the analysis of the frames of a session.
-pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline: bool) -> Result<Analysis> {
-    let l5s1 = L5S1Outputs::find(model)?;
-    let mut pipeline = SubjectPipeline::new(model, PipelineConfig::default())?;
-    if offline {
-        pipeline = pipeline.raw_only();
+/// The raw (unfiltered) series of one contiguous stretch of a session, uniformly
+/// sampled: frames lost in short gaps are filled by linear interpolation.
+#[derive(Default)]
+struct Segment {
+    /// (sequence, sensor time ns, filled in)
+    t: Vec<(u64, u64, bool)>,
+    q: Vec<Vec<f64>>,
+    base: Vec<Vec<f64>>,
+}
+
+/// Longest gap (frames) an offline segment bridges; longer gaps and source restarts
+/// start a new segment.
+pub const MAX_INTERPOLATED_GAP: u64 = 100;
+
+/// The hand load at sensor time `t` from time-ordered changes, kg.
+fn load_at(loads: &[(u64, f64)], t: u64) -> f64 {
+    let i = loads.partition_point(|l| l.0 <= t);
+    if i == 0 {
+        0.0
+    } else {
+        loads[i - 1].1
     }
-    let mut check = FrameCheck::default();
-    let mut rows = Vec::with_capacity(frames.len());
-    let mut alerts = Vec::new();
-    let mut skipped = 0;
-    let mut next_load = 0;
-    // Offline: the raw series (frame time, q, base) of every calibrated frame.
-    let mut raw_t: Vec<(u64, u64)> = Vec::new();
-    let mut raw_q: Vec<Vec<f64>> = vec![Vec::new(); model.nv()];
-    let mut raw_base: Vec<Vec<f64>> = vec![Vec::new(); 6];
-    let mut filler: Vec<bool> = Vec::new();
-    let started = Instant::now();
-    for f in frames {
-        while next_load < loads.len() && loads[next_load].0 <= f.timestamp_ns {
-            pipeline.set_hand_load(loads[next_load].0, loads[next_load].1);
-            next_load += 1;
+}
+
+struct Offline<'a> {
+    model: &'a Model,
+    l5s1: L5S1Outputs,
+    sos: Vec<crate::pipeline::filter::Section>,
+    rate_hz: f64,
+    foot: Vector3<f64>,
+    state: State,
+    data: Data,
+    monitor: Monitor,
+}
+
+impl Offline<'_> {
+    /// Filters a segment zero-phase and runs Newton–Euler on every real frame of it.
+    fn run(
+        &mut self,
+        seg: &mut Segment,
+        loads: &[(u64, f64)],
+        rows: &mut Vec<Row>,
+        alerts: &mut Vec<Alert>,
+    ) -> Result<()> {
+        let n = seg.t.len();
+        if n == 0 {
+            return Ok(());
         }
-        if f.sequence == 0 {
-            check.source_reset();
-            pipeline.source_reset();
+        for series in seg.q.iter_mut().chain(seg.base.iter_mut()) {
+            filtfilt(&self.sos, series);
         }
-        if check.check(f).is_err() {
-            skipped += 1;
-            continue;
-        }
-        match pipeline.process(model, f)? {
-            Outcome::WaitingForNPose(..) | Outcome::Calibrated { .. } => continue,
-            _ => {}
-        }
-        if offline {
-            // Frames lost in gaps (up to a second) are filled by holding the previous
-            // sample, so the series stays uniformly sampled; fillers give no output.
-            if let Some(&(prev_seq, prev_t)) = raw_t.last() {
-                let gap = f.sequence.saturating_sub(prev_seq + 1).min(100);
-                let step = f.timestamp_ns.saturating_sub(prev_t) / (gap + 1);
-                for g in 0..gap {
-                    raw_t.push((prev_seq, prev_t + (g + 1) * step));
-                    filler.push(true);
-                    for series in raw_q.iter_mut().chain(raw_base.iter_mut()) {
-                        let last = *series.last().expect("a previous sample");
-                        series.push(last);
-                    }
-                }
-            }
-            raw_t.push((f.sequence, f.timestamp_ns));
-            filler.push(false);
-            for (series, v) in raw_q.iter_mut().zip(&pipeline.q_raw) {
-                series.push(*v);
-            }
-            for (series, v) in raw_base.iter_mut().zip(pipeline.base_raw()) {
-                series.push(v);
-            }
-        } else {
-            alerts.extend(pipeline.alerts().copied());
-            let delay_frames =
-                (pipeline.delay_ns as f64 * 1e-9 * PipelineConfig::default().rate_hz).round() as u64;
-            rows.push(Row {
-                sequence: f.sequence,
-                described: f.sequence.saturating_sub(delay_frames),
-                time_ns: pipeline.estimate_time_ns,
-                q: to_array(&pipeline.state.q),
-                hand_load_kg: pipeline.state.hand_load_kg,
-                named: to_array(&pipeline.data.named),
-                compression_n: pipeline.compression_n,
-            });
-        }
-    }
-    if offline && !raw_t.is_empty() {
-        let rate_hz = PipelineConfig::default().rate_hz;
-        let sos = butterworth_sos(6, 2.5, rate_hz)?;
-        for series in raw_q.iter_mut().chain(raw_base.iter_mut()) {
-            filtfilt(&sos, series);
-        }
-        let dt = 1.0 / rate_hz;
-        let n = raw_t.len();
+        let dt = 1.0 / self.rate_hz;
         let d = |s: &[f64], k: usize| -> (f64, f64) {
             if n < 3 {
                 return (0.0, 0.0);
@@ -248,56 +227,162 @@ pub fn analyze(model: &Model, frames: &[ImuFrame], loads: &[(u64, f64)], offline
                 (s[k + 1] - 2.0 * s[k] + s[k - 1]) / (dt * dt),
             )
         };
-        let mut state = State::new(model);
-        let mut data = Data::new(model);
-        let mut monitor = Monitor::new(PipelineConfig::default().limits);
-        let foot = pipeline.foot_sensor_in_frame0();
-        let mut load_at = 0;
-        let mut kg = 0.0;
         for k in 0..n {
-            let (sequence, t) = raw_t[k];
-            for (v, series) in raw_q.iter().enumerate() {
-                state.q[v] = series[k];
-                (state.qd[v], state.qdd[v]) = d(series, k);
+            let (sequence, t, filled) = seg.t[k];
+            if filled {
+                continue;
             }
-            let b = |i: usize| raw_base[i][k];
-            let wd = Vector3::new(d(&raw_base[3], k).0, d(&raw_base[4], k).0, d(&raw_base[5], k).0);
-            state.base = base_from_foot(
+            for (v, series) in seg.q.iter().enumerate() {
+                self.state.q[v] = series[k];
+                (self.state.qd[v], self.state.qdd[v]) = d(series, k);
+            }
+            let b = |i: usize| seg.base[i][k];
+            let wd = Vector3::new(d(&seg.base[3], k).0, d(&seg.base[4], k).0, d(&seg.base[5], k).0);
+            self.state.base = base_from_foot(
                 Vector3::new(b(0), b(1), b(2)),
                 Vector3::new(b(3), b(4), b(5)),
                 wd,
-                foot,
+                self.foot,
             );
-            while load_at < loads.len() && loads[load_at].0 <= t {
-                kg = loads[load_at].1;
-                load_at += 1;
-            }
-            state.hand_load_kg = kg;
-            rnea(model, &mut data, &state)?;
-            let m = l5s1.moments(&data);
-            let c = l5s1.compression(&data);
-            if filler[k] {
-                continue;
-            }
-            alerts.extend(monitor.push(t, sequence, [m[0], m[1], m[2], c]).copied());
+            self.state.hand_load_kg = load_at(loads, t);
+            rnea(self.model, &mut self.data, &self.state)?;
+            let m = self.l5s1.moments(&self.data);
+            let c = self.l5s1.compression(&self.data);
+            alerts.extend(self.monitor.push(t, sequence, [m[0], m[1], m[2], c]).copied());
             rows.push(Row {
                 sequence,
                 described: sequence,
                 time_ns: t,
-                q: to_array(&state.q),
-                hand_load_kg: kg,
-                named: to_array(&data.named),
+                flags: 0,
+                q: to_array(&self.state.q),
+                hand_load_kg: self.state.hand_load_kg,
+                named: to_array(&self.data.named),
                 compression_n: c,
             });
         }
+        let last = seg.t.last().map_or(0, |t| t.0);
+        alerts.extend(self.monitor.interrupt(last).copied());
+        *seg = Segment {
+            q: vec![Vec::new(); seg.q.len()],
+            base: vec![Vec::new(); 6],
+            ..Default::default()
+        };
+        Ok(())
+    }
+}
+
+/// Runs the analysis of the frames of a session recorded at `rate_hz`.
+pub fn analyze(
+    model: &Model,
+    frames: &[ImuFrame],
+    loads: &[(u64, f64)],
+    rate_hz: f64,
+    offline: bool,
+) -> Result<Analysis> {
+    let l5s1 = L5S1Outputs::find(model)?;
+    let config = PipelineConfig {
+        rate_hz,
+        ..PipelineConfig::default()
+    };
+    let mut pipeline = SubjectPipeline::new(model, config)?;
+    if offline {
+        pipeline = pipeline.raw_only();
+    }
+    let mut check = FrameCheck::default();
+    let mut rows = Vec::with_capacity(frames.len());
+    let mut alerts = Vec::new();
+    let mut skipped = 0;
+    let mut next_load = 0;
+    let mut offline_stage = Offline {
+        model,
+        l5s1,
+        sos: butterworth_sos(6, 2.5, rate_hz)?,
+        rate_hz,
+        foot: pipeline.foot_sensor_in_frame0(),
+        state: State::new(model),
+        data: Data::new(model),
+        monitor: Monitor::new(config.limits),
+    };
+    let mut seg = Segment {
+        q: vec![Vec::new(); model.nv()],
+        base: vec![Vec::new(); 6],
+        ..Default::default()
+    };
+    let delay_frames = (pipeline.delay_ns as f64 * 1e-9 * rate_hz).round() as u64;
+    let started = Instant::now();
+    for f in frames {
+        while next_load < loads.len() && loads[next_load].0 <= f.timestamp_ns {
+            pipeline.set_hand_load(loads[next_load].0, loads[next_load].1);
+            next_load += 1;
+        }
+        if f.sequence == 0 {
+            check.source_reset();
+            pipeline.source_reset();
+            alerts.extend(pipeline.alerts().copied());
+        }
+        if check.check(f).is_err() {
+            skipped += 1;
+            continue;
+        }
+        match pipeline.process(model, f)? {
+            Outcome::WaitingForNPose(..) | Outcome::Calibrated { .. } => continue,
+            _ => {}
+        }
+        if !offline {
+            alerts.extend(pipeline.alerts().copied());
+            rows.push(Row {
+                sequence: f.sequence,
+                described: f.sequence.saturating_sub(delay_frames),
+                time_ns: pipeline.estimate_time_ns,
+                flags: pipeline.flags,
+                q: to_array(&pipeline.state.q),
+                hand_load_kg: pipeline.state.hand_load_kg,
+                named: to_array(&pipeline.data.named),
+                compression_n: pipeline.compression_n,
+            });
+            continue;
+        }
+        // Offline: extend the segment, interpolating short gaps; a restart or a long
+        // gap closes it.
+        if let Some(&(prev_seq, prev_t, _)) = seg.t.last() {
+            let gap = f.sequence.checked_sub(prev_seq.saturating_add(1));
+            match gap {
+                Some(g) if g <= MAX_INTERPOLATED_GAP => {
+                    let prev_q: Vec<f64> = seg.q.iter().map(|s| s[s.len() - 1]).collect();
+                    let prev_b: Vec<f64> = seg.base.iter().map(|s| s[s.len() - 1]).collect();
+                    let base_now = pipeline.base_raw();
+                    for k in 1..=g {
+                        let u = k as f64 / (g + 1) as f64;
+                        let t = prev_t + ((f.timestamp_ns.saturating_sub(prev_t)) as f64 * u) as u64;
+                        seg.t.push((prev_seq + k, t, true));
+                        for ((s, a), b) in seg.q.iter_mut().zip(&prev_q).zip(&pipeline.q_raw) {
+                            s.push(a + (b - a) * u);
+                        }
+                        for ((s, a), b) in seg.base.iter_mut().zip(&prev_b).zip(base_now) {
+                            s.push(a + (b - a) * u);
+                        }
+                    }
+                }
+                _ => offline_stage.run(&mut seg, loads, &mut rows, &mut alerts)?,
+            }
+        }
+        seg.t.push((f.sequence, f.timestamp_ns, false));
+        for (s, v) in seg.q.iter_mut().zip(&pipeline.q_raw) {
+            s.push(*v);
+        }
+        for (s, v) in seg.base.iter_mut().zip(pipeline.base_raw()) {
+            s.push(v);
+        }
+    }
+    if offline {
+        offline_stage.run(&mut seg, loads, &mut rows, &mut alerts)?;
+    } else {
+        // Alerts still running when the session ends end with it.
+        pipeline.source_reset();
+        alerts.extend(pipeline.alerts().copied());
     }
     let elapsed = started.elapsed().as_secs_f64();
-    let lifts = lifts(
-        &rows,
-        loads,
-        &l5s1,
-        PipelineConfig::default().limits.lift_extension_nm,
-    );
+    let lifts = lifts(&rows, loads, &l5s1, config.limits.lift_extension_nm);
     Ok(Analysis {
         frames_per_s: frames.len() as f64 / elapsed.max(1e-9),
         rows,
@@ -319,7 +404,10 @@ fn lifts(rows: &[Row], loads: &[(u64, f64)], l5s1: &L5S1Outputs, lift_nm: f64) -
     let has_loads = loads.iter().any(|l| l.1 > 0.0);
     let mut out = Vec::new();
     let mut current: Option<Lift> = None;
-    for r in rows {
+    for r in rows
+        .iter()
+        .filter(|r| r.flags & ergostream_proto::flags::WARMING_UP == 0)
+    {
         let ext = r.named[l5s1.moments[0]];
         let on = if has_loads {
             r.hand_load_kg > 0.0
@@ -382,7 +470,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         eprintln!("warning: {d}; analysing the records before it");
     }
     let offline = !args.live;
-    let mut a = analyze(&model, frames, &input.loads, offline)?;
+    let mut a = analyze(&model, frames, &input.loads, input.rate_hz, offline)?;
     a.damage = input.damage.clone();
     a.truth_rmse = compare(&model, &a.rows, &input.truth)?;
     let out = args.out.clone().unwrap_or_else(|| {

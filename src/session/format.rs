@@ -50,7 +50,8 @@ pub struct Header {
 }
 
 impl Header {
-    pub fn new(subject_id: u32, subject_profile: &str, source: &str) -> Self {
+    /// A header for frames at `rate_hz` (nominal rate, Hz).
+    pub fn new(subject_id: u32, subject_profile: &str, source: &str, rate_hz: f64) -> Self {
         Header {
             session_version: SESSION_VERSION,
             proto_version: FORMAT_VERSION,
@@ -60,7 +61,7 @@ impl Header {
                 .iter()
                 .map(|s| s.name().to_string())
                 .collect(),
-            rate_hz: 100.0,
+            rate_hz,
             start_unix_ns: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.as_nanos() as u64),
@@ -107,6 +108,8 @@ pub enum SessionError {
     Header { file: String, message: String },
     #[error("{file}: session version {found} (this build reads {SESSION_VERSION})")]
     Version { file: String, found: u32 },
+    #[error("{file}: records in wire format version {found} (this build reads {FORMAT_VERSION})")]
+    ProtoVersion { file: String, found: u32 },
     #[error("{file}: record {record} at byte {offset}: {message} ({record} records before it are valid)")]
     Record {
         file: String,
@@ -247,6 +250,28 @@ impl<R: Read> SessionReader<R> {
                 file: file.into(),
                 found: header.session_version,
             });
+        }
+        if header.proto_version != FORMAT_VERSION {
+            return Err(SessionError::ProtoVersion {
+                file: file.into(),
+                found: header.proto_version,
+            });
+        }
+        if !(header.rate_hz.is_finite() && header.rate_hz > 0.0) {
+            return Err(header_err(format!(
+                "rate {} Hz is not a positive rate",
+                header.rate_hz
+            )));
+        }
+        let layout: Vec<&str> = ergostream_proto::SensorSite::ALL
+            .iter()
+            .map(|s| s.name())
+            .collect();
+        if header.sensor_layout != layout {
+            return Err(header_err(format!(
+                "sensor layout {:?} is not this build's ({:?})",
+                header.sensor_layout, layout
+            )));
         }
         Ok(SessionReader {
             input,

@@ -48,7 +48,7 @@ pub fn summarize(path: &std::path::Path) -> Result<(super::format::Header, Summa
                 s.first_ns.get_or_insert(f.timestamp_ns);
                 s.last_ns = f.timestamp_ns;
                 if let Some(l) = last_seq {
-                    if f.sequence > l + 1 {
+                    if f.sequence > l.saturating_add(1) {
                         s.gaps.push((l, f.sequence - l - 1));
                     }
                 }

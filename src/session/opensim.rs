@@ -123,16 +123,27 @@ pub fn parse_map(text: &str, file: &str) -> Result<Vec<(String, SensorSite)>, St
     Ok(out)
 }
 
-/// Reads an OpenSense orientation `.sto` into IMU frames of `subject` (sensor time from
-/// the `time` column, starting at 1 s; sequence = time x `DataRate`, so missing rows
-/// are gaps; free acceleration and angular rates unknown: zero). Columns that name none of our sensors are ignored and listed.
+/// An imported table: frames, the `DataRate` (Hz, 100 when the header has none), the
+/// columns that name none of our sensors, and rows dropped as duplicates of the
+/// previous frame (closer together than one period).
+#[derive(Debug, Clone)]
+pub struct Imported {
+    pub frames: Vec<ImuFrame>,
+    pub rate_hz: f64,
+    pub ignored: Vec<String>,
+    pub duplicate_rows: usize,
+}
+
+/// Reads an OpenSense orientation `.sto` into IMU frames of `subject` (sensor time =
+/// the `time` column plus 1 s; sequence = time x `DataRate`, so missing rows are gaps;
+/// free acceleration and angular rates unknown: zero). Columns that name none of our sensors are ignored and listed.
 pub fn read_orientations(
     text: &str,
     file: &str,
     world: World,
     map: &[(String, SensorSite)],
     subject: u32,
-) -> Result<(Vec<ImuFrame>, Vec<String>), StoError> {
+) -> Result<Imported, StoError> {
     let err = |line: usize, column: &str, message: String| StoError {
         file: file.into(),
         line,
@@ -194,6 +205,7 @@ pub fn read_orientations(
     }
     let to_ours = world.file_from_ours().inverse();
     let mut frames = Vec::new();
+    let mut duplicate_rows = 0;
     let mut last_t = f64::NEG_INFINITY;
     for (i, l) in lines {
         let line = i + 1;
@@ -214,6 +226,9 @@ pub fn read_orientations(
             .map_err(|_| err(line, "time", format!("`{}` is not a number", cells[0])))?;
         if !t.is_finite() || t <= last_t || t < 0.0 {
             return Err(err(line, "time", format!("{t} does not follow {last_t}")));
+        }
+        if t > 1e6 {
+            return Err(err(line, "time", format!("{t} s is beyond a session's length")));
         }
         last_t = t;
         let mut f = ImuFrame {
@@ -260,9 +275,18 @@ pub fn read_orientations(
             f.valid_mask |= 1 << i;
         }
         const { assert!(N_SENSORS <= 32) };
+        if frames.last().is_some_and(|p: &ImuFrame| p.sequence == f.sequence) {
+            duplicate_rows += 1;
+            continue;
+        }
         frames.push(f);
     }
-    Ok((frames, ignored))
+    Ok(Imported {
+        frames,
+        rate_hz,
+        ignored,
+        duplicate_rows,
+    })
 }
 
 /// `ergostream export`: a session's sensor orientations as an OpenSense `.sto`.
@@ -331,18 +355,26 @@ pub fn import(args: &ImportArgs) -> anyhow::Result<()> {
         }
         None => Vec::new(),
     };
-    let (frames, ignored) = read_orientations(&text, &name, args.world, &map, args.subject)?;
+    let Imported {
+        frames,
+        rate_hz,
+        ignored,
+        duplicate_rows,
+    } = read_orientations(&text, &name, args.world, &map, args.subject)?;
     if !ignored.is_empty() {
         eprintln!(
             "{name}: columns without a sensor, ignored: {}",
             ignored.join(", ")
         );
     }
+    if duplicate_rows > 0 {
+        eprintln!("{name}: {duplicate_rows} rows less than a period after the previous one, dropped");
+    }
     let out = args.out.display().to_string();
     let file = std::fs::File::create(&args.out).with_context(|| format!("creating {out}"))?;
     let mut w = SessionWriter::new(
         std::io::BufWriter::new(file),
-        &Header::new(args.subject, "paper", &format!("import {name}")),
+        &Header::new(args.subject, "paper", &format!("import {name}"), rate_hz),
     )?;
     for f in &frames {
         w.write(&Record::Imu(Box::new(*f)))?;

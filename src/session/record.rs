@@ -46,7 +46,7 @@ pub fn run(args: &RecordArgs) -> Result<()> {
     let alerts = StreamSubscriber::<AlertEvent>::new(&node, Topic::Alerts, args.subject)?;
     let path = args.out.display().to_string();
     let file = std::fs::File::create(&args.out).with_context(|| format!("creating {path}"))?;
-    let header = Header::new(args.subject, &args.profile, &args.source);
+    let header = Header::new(args.subject, &args.profile, &args.source, 100.0);
     let mut writer = SessionWriter::new(file, &header).with_context(|| format!("writing {path}"))?;
     eprintln!(
         "subject {}: subscribed, waiting for frames; recording to {path}",
@@ -92,6 +92,7 @@ pub fn run(args: &RecordArgs) -> Result<()> {
         }
     })?;
     // The truth of the last frame arrives just after it.
+    let _ = node.wait(std::time::Duration::from_millis(50));
     while let Ok(Some(t)) = truth.receive() {
         if failure.is_none() {
             if let Err(e) = writer.write(&Record::Truth(Box::new(t))) {

@@ -1,7 +1,9 @@
 //! `ergostream replay`: publish a session's IMU frames (and its truth and hand-load
 //! records) on the live services with the recorded timing, so `run` processes them as
 //! it would a suit. Frames go out unchanged (sequence numbers and sensor timestamps
-//! as recorded; `--subject` rewrites the subject id).
+//! as recorded; `--subject` rewrites the subject id). With `--loop`, each pass after
+//! the first shifts sequence numbers and sensor times (frames, truth, hand loads)
+//! past the end of the previous one, so the stream continues instead of restarting.
 
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -53,8 +55,8 @@ pub fn load(path: &std::path::Path) -> Result<(super::format::Header, Vec<Record
 }
 
 pub fn run(args: &ReplayArgs) -> Result<()> {
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        bail!("--speed {}: must be a positive number", args.speed);
+    if !(args.speed.is_finite() && (0.01..=1000.0).contains(&args.speed)) {
+        bail!("--speed {}: must be between 0.01 and 1000", args.speed);
     }
     let (header, records) = load(&args.file)?;
     let subject = args.subject.unwrap_or(header.subject_id);
@@ -81,7 +83,16 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     );
     let progress = std::io::stdout().is_terminal();
     let mut sent = 0u64;
+    // Shift of each further pass: one period past the last frame.
+    let (last_seq, last_ns) = records.iter().fold((0, t0), |acc, r| match r {
+        Record::Imu(f) => (acc.0.max(f.sequence), acc.1.max(f.timestamp_ns)),
+        _ => acc,
+    });
+    let period_ns = (1e9 / header.rate_hz) as u64;
+    let (seq_step, time_step) = (last_seq + 1, last_ns - t0 + period_ns);
+    let mut pass: u64 = 0;
     'outer: loop {
+        let (seq_shift, time_shift) = (pass * seq_step, pass * time_step);
         let wall0 = Instant::now();
         let mut last_shown = Instant::now();
         for (i, r) in records.iter().enumerate() {
@@ -89,11 +100,14 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
                 Record::Imu(f) => {
                     let mut f = **f;
                     f.subject_id = subject;
+                    let offset_s = f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9 / args.speed;
+                    f.sequence += seq_shift;
+                    f.timestamp_ns += time_shift;
                     if !args.fast {
-                        let due = wall0
-                            + Duration::from_secs_f64(
-                                f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9 / args.speed,
-                            );
+                        let due = Duration::try_from_secs_f64(offset_s)
+                            .ok()
+                            .and_then(|d| wall0.checked_add(d))
+                            .context("recorded times beyond what can be paced")?;
                         let now = Instant::now();
                         if due > now && node.wait(due - now).is_err() {
                             break 'outer;
@@ -117,11 +131,14 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
                 Record::Truth(t) => {
                     let mut t = **t;
                     t.subject_id = subject;
+                    t.sequence += seq_shift;
+                    t.timestamp_ns += time_shift;
                     truth.send(&t).context("publishing a truth frame")?;
                 }
                 Record::HandLoad(h) => {
                     let mut h = *h;
                     h.subject_id = subject;
+                    h.timestamp_ns += time_shift;
                     hand_load.send(&h).context("publishing a hand load")?;
                 }
                 Record::Annotation(_) | Record::Alert(_) => {}
@@ -130,6 +147,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         if !args.repeat {
             break;
         }
+        pass += 1;
         if node.wait(Duration::ZERO).is_err() {
             break;
         }
