@@ -7,15 +7,8 @@ mod common;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::procs::{collect, ergostream, subscribed, wait_exit, wait_for, Prefix, Proc};
+use common::procs::{collect, ergostream, sigterm, subscribed, wait_exit, wait_for, Prefix, Proc};
 use ergostream_proto::LoadFrame;
-
-fn sigterm(p: &Proc) {
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe {
-        libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
-    }
-}
 
 /// Starts `run` for subject 7 and a loads subscriber; returns them with the
 /// subscriber's output.

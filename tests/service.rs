@@ -6,15 +6,8 @@ mod common;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::procs::{collect, ergostream, subscribed, wait_exit, wait_for, Prefix, Proc};
+use common::procs::{collect, ergostream, sigterm, subscribed, wait_exit, wait_for, Prefix, Proc};
 use ergostream_proto::LoadFrame;
-
-fn sigterm(p: &Proc) {
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe {
-        libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
-    }
-}
 
 fn simulate(prefix: &Prefix, frames: u32) -> Proc {
     let frames = frames.to_string();

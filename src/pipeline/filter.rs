@@ -99,15 +99,7 @@ pub fn filtfilt(sections: &[Section], x: &mut [f64]) {
         let Some(&first) = x.first() else { return };
         prime_sections(sections, &mut state, first);
         for v in x.iter_mut() {
-            let mut u = *v;
-            for (s, z) in sections.iter().zip(state.iter_mut()) {
-                let [b0, b1, b2, a1, a2] = *s;
-                let y = b0 * u + z[0];
-                z[0] = b1 * u - a1 * y + z[1];
-                z[1] = b2 * u - a2 * y;
-                u = y;
-            }
-            *v = u;
+            *v = cascade_step(sections, &mut state, *v);
         }
     }
     x.reverse();
@@ -277,14 +269,7 @@ impl ChannelFilter {
                         prime_sections(sections, st, x[c]);
                         history[c] = [x[c] * dc_gain(sections); 3];
                     }
-                    let mut u = x[c];
-                    for (s, z) in sections.iter().zip(st.iter_mut()) {
-                        let [b0, b1, b2, a1, a2] = *s;
-                        let y = b0 * u + z[0];
-                        z[0] = b1 * u - a1 * y + z[1];
-                        z[1] = b2 * u - a2 * y;
-                        u = y;
-                    }
+                    let u = cascade_step(sections, st, x[c]);
                     let h = &mut history[c];
                     *h = [h[1], h[2], u];
                     value[c] = h[1];
@@ -322,6 +307,18 @@ fn ring_push(r: &mut [f64], head: usize, x: f64, prime: bool) -> impl Iterator<I
     // The oldest sample sits just after the newest: two contiguous runs.
     let (newer, older) = r.split_at(head + 1);
     older.iter().chain(newer)
+}
+
+/// One sample through a cascade in transposed direct form II; returns its output.
+fn cascade_step(sections: &[Section], state: &mut [[f64; 2]], mut u: f64) -> f64 {
+    for (s, z) in sections.iter().zip(state.iter_mut()) {
+        let [b0, b1, b2, a1, a2] = *s;
+        let y = b0 * u + z[0];
+        z[0] = b1 * u - a1 * y + z[1];
+        z[1] = b2 * u - a2 * y;
+        u = y;
+    }
+    u
 }
 
 /// Steady state of a cascade for a constant input `u`.

@@ -95,3 +95,11 @@ pub fn wait_exit(child: &mut Proc, timeout: Duration) -> std::process::ExitStatu
         std::thread::sleep(Duration::from_millis(20));
     }
 }
+
+/// Asks a child to stop as a service manager would.
+pub fn sigterm(p: &Proc) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
+    }
+}
