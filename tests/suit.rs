@@ -143,3 +143,42 @@ fn noise_is_seeded_and_bounded() {
     // 0.05 m/s^2 noise plus up to 0.05 m/s^2 bias per axis.
     assert!(rms > 0.03 && rms < 0.1, "free acceleration RMS {rms}");
 }
+
+/// Heading drift runs from the suit's first frame, not from the clock's zero: a suit
+/// started on a host that has been up for hours reads what a suit started at boot
+/// reads, relative to its start.
+#[test]
+fn heading_drift_starts_with_the_session() {
+    let model = Model::preset("paper").unwrap();
+    let movement = tasks::movement("squat-asymmetric-close", 1, 2.0).unwrap();
+    let noise = NoiseConfig {
+        orientation_noise_deg: 0.0,
+        acc_noise: 0.0,
+        gyro_noise: 0.0,
+        sample_dropout: 0.0,
+        frame_dropout: 0.0,
+        jitter_ns: 0.0,
+        ..NoiseConfig::TYPICAL
+    };
+    let mut at_boot = Suit::new(&model, noise, 5, 0.3);
+    let mut hours_later = Suit::new(&model, noise, 5, 0.3);
+    let mut state = State::new(&model);
+    let mut data = Data::new(&model);
+    let mut worst = 0.0f32;
+    for k in 0..300u64 {
+        movement.sample(&model, k as f64 * 0.01, &mut state);
+        rnea(&model, &mut data, &state).unwrap();
+        forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
+        let t = k * 10_000_000;
+        let a = at_boot.measure(&data, k, 1_000_000_000 + t, 1).unwrap();
+        let b = hours_later
+            .measure(&data, k, 3 * 3_600_000_000_000 + t, 1)
+            .unwrap();
+        for (sa, sb) in a.samples.iter().zip(&b.samples) {
+            for i in 0..4 {
+                worst = worst.max((sa.orientation_wxyz[i] - sb.orientation_wxyz[i]).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-6, "orientations differ by {worst}");
+}

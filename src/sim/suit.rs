@@ -98,6 +98,9 @@ pub struct Suit {
     rng: ChaCha8Rng,
     /// `world_R_frame0`
     pub world_from_frame0: Matrix3<f64>,
+    /// Sensor time of the first frame, ns: heading drift starts from zero there (the
+    /// suit's fusion aligns its sensors' headings when it starts).
+    start_ns: Option<u64>,
 }
 
 impl Suit {
@@ -130,6 +133,7 @@ impl Suit {
             noise,
             rng,
             world_from_frame0: world_from_frame0(heading),
+            start_ns: None,
         }
     }
 
@@ -155,7 +159,7 @@ impl Suit {
         if n.frame_dropout > 0.0 && self.rng.gen_bool(n.frame_dropout.min(1.0)) {
             return None;
         }
-        let t_s = t_ns as f64 * 1e-9;
+        let t_s = t_ns.saturating_sub(*self.start_ns.get_or_insert(t_ns)) as f64 * 1e-9;
         let g_world = Vector3::new(0.0, 0.0, -STANDARD_GRAVITY);
         let mut frame = ImuFrame {
             sequence,
