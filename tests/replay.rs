@@ -7,44 +7,27 @@ mod common;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::procs::{collect, ergostream, sigterm, subscribed, wait_exit, wait_for, Prefix, Proc};
+use common::procs::{
+    collect, ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Lines,
+    Prefix, Proc,
+};
 use ergostream_proto::LoadFrame;
 
 /// Starts `run` for subject 7 and a loads subscriber; returns them with the
 /// subscriber's output.
-fn service(prefix: &Prefix) -> (Proc, Proc, std::sync::Arc<std::sync::Mutex<Vec<String>>>) {
-    let mut run = Proc(
-        ergostream(prefix, &["run", "--subject-id", "7"])
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let log = collect(run.0.stderr.take().unwrap());
-    wait_for("the service", Duration::from_secs(20), || {
-        log.lock()
-            .unwrap()
-            .iter()
-            .any(|l| l.contains("waiting for a still N-pose"))
-    });
-    let mut sub = Proc(
-        ergostream(
-            prefix,
-            &["subscribe", "loads", "--subject", "7", "--format", "jsonl"],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let out = collect(sub.0.stdout.take().unwrap());
-    let err = collect(sub.0.stderr.take().unwrap());
+fn service(prefix: &Prefix) -> (Proc, Proc, Lines) {
+    let (run, _log) = start_service(prefix, 7);
+    let (sub, out, err) = spawn_collecting(&mut ergostream(
+        prefix,
+        &["subscribe", "loads", "--subject", "7", "--format", "jsonl"],
+    ));
     wait_for("the loads subscriber", Duration::from_secs(20), || {
         subscribed(&err)
     });
     (run, sub, out)
 }
 
-fn loads(out: &std::sync::Arc<std::sync::Mutex<Vec<String>>>) -> Vec<LoadFrame> {
+fn loads(out: &Lines) -> Vec<LoadFrame> {
     out.lock()
         .unwrap()
         .iter()

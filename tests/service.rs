@@ -6,7 +6,9 @@ mod common;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::procs::{collect, ergostream, sigterm, subscribed, wait_exit, wait_for, Prefix, Proc};
+use common::procs::{
+    ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Prefix, Proc,
+};
 use ergostream_proto::LoadFrame;
 
 fn simulate(prefix: &Prefix, frames: u32) -> Proc {
@@ -30,55 +32,26 @@ fn simulate(prefix: &Prefix, frames: u32) -> Proc {
 #[test]
 fn simulator_service_subscriber_every_frame_accounted_for() {
     let prefix = Prefix::new("service");
-    let mut run = Proc(
-        ergostream(&prefix, &["run", "--subject-id", "5"])
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let run_log = collect(run.0.stderr.take().unwrap());
-    wait_for("the service to start", Duration::from_secs(20), || {
-        run_log
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|l| l.contains("waiting for a still N-pose"))
-    });
+    let (mut run, run_log) = start_service(&prefix, 5);
     // 800 outputs: frames 100..600 of the first source (the first second calibrates),
     // all 300 of the second (calibration is kept).
-    let mut loads = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "subscribe",
-                "loads",
-                "--subject",
-                "5",
-                "--format",
-                "jsonl",
-                "--count",
-                "800",
-            ],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let loads_out = collect(loads.0.stdout.take().unwrap());
-    let loads_err = collect(loads.0.stderr.take().unwrap());
-    let mut alerts = Proc(
-        ergostream(
-            &prefix,
-            &["subscribe", "alerts", "--subject", "5", "--format", "jsonl"],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let alerts_out = collect(alerts.0.stdout.take().unwrap());
-    let alerts_err = collect(alerts.0.stderr.take().unwrap());
+    let (mut loads, loads_out, loads_err) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &[
+            "subscribe",
+            "loads",
+            "--subject",
+            "5",
+            "--format",
+            "jsonl",
+            "--count",
+            "800",
+        ],
+    ));
+    let (mut alerts, alerts_out, alerts_err) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &["subscribe", "alerts", "--subject", "5", "--format", "jsonl"],
+    ));
     wait_for("subscribers", Duration::from_secs(20), || {
         subscribed(&loads_err) && subscribed(&alerts_err)
     });
@@ -183,53 +156,30 @@ fn the_shipped_configuration_loads() {
 #[test]
 fn a_python_client_reads_the_loads() {
     let prefix = Prefix::new("pyloads");
-    let mut run = Proc(
-        ergostream(&prefix, &["run", "--subject-id", "5"])
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let run_log = collect(run.0.stderr.take().unwrap());
-    wait_for("the service to start", Duration::from_secs(20), || {
-        run_log
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|l| l.contains("waiting for a still N-pose"))
-    });
+    let (mut run, _run_log) = start_service(&prefix, 5);
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/subscribe_loads.py");
-    let mut py = Proc(
-        std::process::Command::new("python3")
-            .arg(&script)
-            .args(["--subject", "5", "--count", "200", "--prefix", &prefix.0])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("python3 (pip install -r tests/requirements.txt)"),
-    );
-    let py_out = collect(py.0.stdout.take().unwrap());
-    let py_err = collect(py.0.stderr.take().unwrap());
-    let mut rust = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "subscribe",
-                "loads",
-                "--subject",
-                "5",
-                "--format",
-                "jsonl",
-                "--count",
-                "200",
-            ],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let rust_out = collect(rust.0.stdout.take().unwrap());
-    let rust_err = collect(rust.0.stderr.take().unwrap());
+    let (mut py, py_out, py_err) =
+        spawn_collecting(std::process::Command::new("python3").arg(&script).args([
+            "--subject",
+            "5",
+            "--count",
+            "200",
+            "--prefix",
+            &prefix.0,
+        ]));
+    let (mut rust, rust_out, rust_err) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &[
+            "subscribe",
+            "loads",
+            "--subject",
+            "5",
+            "--format",
+            "jsonl",
+            "--count",
+            "200",
+        ],
+    ));
     wait_for("both subscribers", Duration::from_secs(20), || {
         subscribed(&py_err) && subscribed(&rust_err)
     });

@@ -6,7 +6,7 @@ mod common;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::procs::{collect, ergostream, subscribed, wait_exit, wait_for, Prefix, Proc};
+use common::procs::{collect, ergostream, spawn_collecting, subscribed, wait_exit, wait_for, Prefix, Proc};
 
 use clap::Parser;
 use ergostream::simulate::{Session, SimulateArgs};
@@ -33,27 +33,19 @@ fn every_frame_arrives_in_order_with_the_simulated_content() {
         "--seed",
         "5",
     ];
-    let mut sub = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "subscribe",
-                "imu",
-                "--subject",
-                "3",
-                "--count",
-                "300",
-                "--format",
-                "jsonl",
-            ],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let out = collect(sub.0.stdout.take().unwrap());
-    let err = collect(sub.0.stderr.take().unwrap());
+    let (mut sub, out, err) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &[
+            "subscribe",
+            "imu",
+            "--subject",
+            "3",
+            "--count",
+            "300",
+            "--format",
+            "jsonl",
+        ],
+    ));
     wait_for("the subscriber", Duration::from_secs(20), || subscribed(&err));
     let mut sim = Proc(
         ergostream(&prefix, &[&["simulate"][..], &sim_args].concat())
@@ -86,15 +78,10 @@ fn every_frame_arrives_in_order_with_the_simulated_content() {
 #[test]
 fn a_killed_simulator_is_reported_lost_and_a_new_one_is_picked_up() {
     let prefix = Prefix::new("kill");
-    let mut sub = Proc(
-        ergostream(&prefix, &["subscribe", "imu", "--format", "jsonl"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let out = collect(sub.0.stdout.take().unwrap());
-    let err = collect(sub.0.stderr.take().unwrap());
+    let (mut sub, out, err) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &["subscribe", "imu", "--format", "jsonl"],
+    ));
     wait_for("the subscriber", Duration::from_secs(20), || subscribed(&err));
     let mut first = Proc(
         ergostream(&prefix, &["simulate", "--speed", "2"])
@@ -167,29 +154,15 @@ fn a_killed_simulator_is_reported_lost_and_a_new_one_is_picked_up() {
 fn a_python_client_receives_the_same_frames() {
     let prefix = Prefix::new("py");
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/subscribe_imu.py");
-    let mut py = Proc(
+    let (mut py, py_out, py_err) = spawn_collecting(
         Command::new("python3")
             .arg(&script)
-            .args(["--count", "50", "--prefix", &prefix.0])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("python3 (pip install -r tests/requirements.txt)"),
+            .args(["--count", "50", "--prefix", &prefix.0]),
     );
-    let py_out = collect(py.0.stdout.take().unwrap());
-    let py_err = collect(py.0.stderr.take().unwrap());
-    let mut sub = Proc(
-        ergostream(
-            &prefix,
-            &["subscribe", "imu", "--count", "50", "--format", "jsonl"],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let rust_out = collect(sub.0.stdout.take().unwrap());
-    let rust_err = collect(sub.0.stderr.take().unwrap());
+    let (mut sub, rust_out, rust_err) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &["subscribe", "imu", "--count", "50", "--format", "jsonl"],
+    ));
     wait_for("both subscribers", Duration::from_secs(20), || {
         subscribed(&py_err) && subscribed(&rust_err)
     });

@@ -57,6 +57,21 @@ pub fn ergostream(prefix: &Prefix, args: &[&str]) -> Command {
     c
 }
 
+/// Lines a child printed, collected in the background.
+pub type Lines = Arc<Mutex<Vec<String>>>;
+
+/// Starts `cmd` with its standard output and error collected in the background.
+pub fn spawn_collecting(cmd: &mut Command) -> (Proc, Lines, Lines) {
+    let mut child = cmd
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {cmd:?}: {e} (python3: pip install -r tests/requirements.txt)"));
+    let out = collect(child.stdout.take().unwrap());
+    let err = collect(child.stderr.take().unwrap());
+    (Proc(child), out, err)
+}
+
 /// Collects a child's output lines in the background.
 pub fn collect(stream: impl std::io::Read + Send + 'static) -> Arc<Mutex<Vec<String>>> {
     let lines = Arc::new(Mutex::new(Vec::new()));
@@ -102,4 +117,23 @@ pub fn sigterm(p: &Proc) {
     unsafe {
         libc::kill(p.0.id() as libc::pid_t, libc::SIGTERM);
     }
+}
+
+/// Starts `ergostream run` for one subject and waits until it serves; returns the
+/// process and its log.
+pub fn start_service(prefix: &Prefix, subject: u32) -> (Proc, Lines) {
+    let mut run = Proc(
+        ergostream(prefix, &["run", "--subject-id", &subject.to_string()])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let log = collect(run.0.stderr.take().unwrap());
+    wait_for("the service to start", Duration::from_secs(20), || {
+        log.lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("waiting for a still N-pose"))
+    });
+    (run, log)
 }
