@@ -97,11 +97,32 @@ fn coefficients_and_output_match_scipy() {
         }
     }
     let mut zero_phase = x.clone();
-    ergostream::pipeline::filter::filtfilt(&butterworth_sos(6, 2.5, 100.0).unwrap(), &mut zero_phase);
+    ergostream::pipeline::filter::filtfilt(
+        &butterworth_sos(6, 2.5, 100.0).unwrap(),
+        std::slice::from_mut(&mut zero_phase),
+    );
     let e = max_diff(zero_phase.iter().copied(), &reference["sosfiltfilt"]);
     worst = worst.max(e);
     assert!(e <= 1e-12, "filtfilt vs sosfiltfilt: {e:e}");
     eprintln!("largest difference from scipy: {worst:.2e}");
+}
+
+/// Records filtered side by side come out exactly as each filtered alone.
+#[test]
+fn zero_phase_lanes_are_independent() {
+    use rand::SeedableRng;
+    let sos = butterworth_sos(6, 2.5, 100.0).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let records: Vec<Vec<f64>> = (0..7)
+        .map(|_| (0..300).map(|_| rng.gen_range(-1.0..1.0)).collect())
+        .collect();
+    let mut together = records.clone();
+    ergostream::pipeline::filter::filtfilt(&sos, &mut together);
+    for (alone, t) in records.into_iter().zip(&together) {
+        let mut alone = alone;
+        ergostream::pipeline::filter::filtfilt(&sos, std::slice::from_mut(&mut alone));
+        assert_eq!(&alone, t);
+    }
 }
 
 /// The paper's filter delays a slow signal by about 1 / (wc sin(pi/12)) = 0.246 s.

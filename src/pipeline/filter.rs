@@ -86,23 +86,75 @@ pub fn butterworth_sos(order: usize, cutoff_hz: f64, rate_hz: f64) -> Result<Vec
         .collect())
 }
 
-/// Zero-phase filtering of a whole record: the cascade forward from the steady state
-/// of the first sample, then backward from the steady state of the last output (as
-/// scipy's `sosfiltfilt(..., padtype=None)`). No delay; the magnitude response is
-/// squared.
-pub fn filtfilt(sections: &[Section], x: &mut [f64]) {
-    let mut state = vec![[0.0; 2]; sections.len()];
-    for pass in 0..2 {
-        if pass == 1 {
-            x.reverse();
+/// Zero-phase filtering of whole records of equal length, in place: the cascade
+/// forward from the steady state of the first sample, then backward from the steady
+/// state of the last output (as scipy's `sosfiltfilt(..., padtype=None)`). No delay;
+/// the magnitude response is squared. Records are filtered [`LANES`] at a time, each
+/// exactly as alone.
+///
+/// # Panics
+/// If the records differ in length.
+pub fn filtfilt<S: AsMut<[f64]>>(sections: &[Section], records: &mut [S]) {
+    let mut state = vec![[[0.0; LANES]; 2]; sections.len()];
+    for group in records.chunks_mut(LANES) {
+        let lanes = group.len();
+        let mut x: [&mut [f64]; LANES] = std::array::from_fn(|_| Default::default());
+        for (slot, r) in x.iter_mut().zip(group.iter_mut()) {
+            *slot = r.as_mut();
         }
-        let Some(&first) = x.first() else { return };
-        prime_sections(sections, &mut state, first);
-        for v in x.iter_mut() {
-            *v = cascade_step(sections, &mut state, *v);
+        let n = x[0].len();
+        assert!(
+            x[..lanes].iter().all(|r| r.len() == n),
+            "records of different lengths"
+        );
+        if n == 0 {
+            continue;
+        }
+        let at = |x: &[&mut [f64]; LANES], k: usize| -> [f64; LANES] {
+            std::array::from_fn(|l| if l < lanes { x[l][k] } else { 0.0 })
+        };
+        for pass in 0..2 {
+            let order = |i: usize| if pass == 0 { i } else { n - 1 - i };
+            prime_lanes(sections, &mut state, at(&x, order(0)));
+            for i in 0..n {
+                let k = order(i);
+                let y = cascade_lanes(sections, &mut state, at(&x, k));
+                for (r, v) in x[..lanes].iter_mut().zip(y) {
+                    r[k] = v;
+                }
+            }
         }
     }
-    x.reverse();
+}
+
+/// Records [`filtfilt`] filters side by side (independent recursions keep the
+/// pipeline busy).
+pub const LANES: usize = 4;
+
+/// [`cascade_step`] on [`LANES`] independent channels.
+fn cascade_lanes(sections: &[Section], state: &mut [[[f64; LANES]; 2]], mut u: [f64; LANES]) -> [f64; LANES] {
+    for (s, z) in sections.iter().zip(state.iter_mut()) {
+        let [b0, b1, b2, a1, a2] = *s;
+        for l in 0..LANES {
+            let y = b0 * u[l] + z[0][l];
+            z[0][l] = b1 * u[l] - a1 * y + z[1][l];
+            z[1][l] = b2 * u[l] - a2 * y;
+            u[l] = y;
+        }
+    }
+    u
+}
+
+/// [`prime_sections`] on [`LANES`] independent channels.
+fn prime_lanes(sections: &[Section], state: &mut [[[f64; LANES]; 2]], u: [f64; LANES]) {
+    let mut one = vec![[0.0; 2]; sections.len()];
+    for l in 0..LANES {
+        prime_sections(sections, &mut one, u[l]);
+        for (z, o) in state.iter_mut().zip(&one) {
+            z[0][l] = o[0];
+            z[1][l] = o[1];
+        }
+    }
 }
 
 /// Group delay at 0 Hz of a cascade of sections, samples.

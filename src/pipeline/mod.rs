@@ -268,12 +268,12 @@ impl SubjectPipeline {
         })
     }
 
-    /// A pipeline that stops each frame after calibration, the raw joint angles, the
-    /// gyroscope rates and the raw base signals ([`Self::q_raw`], [`Self::qd_raw`],
-    /// [`Self::base_raw`]): for offline analysis, which filters whole recordings.
+    /// A pipeline that stops each frame after calibration, the raw joint angles and the
+    /// raw base signals ([`Self::q_raw`], [`Self::base_raw`]): for offline analysis,
+    /// which filters whole recordings and differentiates the filtered angles.
     pub fn raw_only(mut self) -> Self {
         self.raw_only = true;
-        self.config.filter.rates_from_gyro = true;
+        self.config.filter.rates_from_gyro = false;
         self
     }
 

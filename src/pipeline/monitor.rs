@@ -155,6 +155,15 @@ pub enum Severity {
     Critical = 2,
 }
 
+impl Severity {
+    pub fn name(self) -> &'static str {
+        match self {
+            Severity::Warning => "warning",
+            Severity::Critical => "critical",
+        }
+    }
+}
+
 /// What an alert event reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Phase {

@@ -13,7 +13,6 @@
 //! with a hand load above zero (from the session's hand-load records), or without
 //! them, an episode of L5/S1 extension above the lift level.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -23,6 +22,7 @@ use ergostream_proto::{ImuFrame, TruthFrame, N_JOINT_VARIABLES, N_NAMED_OUTPUTS}
 use nalgebra::Vector3;
 
 use super::format::{open, Record};
+use super::table::TableWriter;
 use crate::cli::BodyArgs;
 use crate::dynamics::{rnea, Data, State};
 use crate::ingest::FrameCheck;
@@ -167,12 +167,28 @@ fn compare(model: &Model, rows: &[Row], truth: &[TruthFrame]) -> Result<Option<(
 
 /// The raw (unfiltered) series of one contiguous stretch of a session, uniformly
 /// sampled: frames lost in short gaps are filled by linear interpolation.
-#[derive(Default)]
 struct Segment {
     /// (sequence, sensor time ns, filled in)
     t: Vec<(u64, u64, bool)>,
     q: Vec<Vec<f64>>,
     base: Vec<Vec<f64>>,
+}
+
+impl Segment {
+    /// Room for `frames` frames of `nv` joint variables, so no series grows by copying.
+    fn with_capacity(nv: usize, frames: usize) -> Self {
+        let series = |n: usize| (0..n).map(|_| Vec::with_capacity(frames)).collect();
+        Segment {
+            t: Vec::with_capacity(frames),
+            q: series(nv),
+            base: series(6),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.t.clear();
+        self.q.iter_mut().chain(self.base.iter_mut()).for_each(Vec::clear);
+    }
 }
 
 /// Longest gap (frames) an offline segment bridges; longer gaps and source restarts
@@ -213,9 +229,8 @@ impl Offline<'_> {
         if n == 0 {
             return Ok(());
         }
-        for series in seg.q.iter_mut().chain(seg.base.iter_mut()) {
-            filtfilt(&self.sos, series);
-        }
+        filtfilt(&self.sos, &mut seg.q);
+        filtfilt(&self.sos, &mut seg.base);
         let dt = 1.0 / self.rate_hz;
         let d = |s: &[f64], k: usize| -> (f64, f64) {
             if n < 3 {
@@ -262,11 +277,7 @@ impl Offline<'_> {
         }
         let last = seg.t.last().map_or(0, |t| t.0);
         alerts.extend(self.monitor.interrupt(last).copied());
-        *seg = Segment {
-            q: vec![Vec::new(); seg.q.len()],
-            base: vec![Vec::new(); 6],
-            ..Default::default()
-        };
+        seg.clear();
         Ok(())
     }
 }
@@ -303,11 +314,7 @@ pub fn analyze(
         data: Data::new(model),
         monitor: Monitor::new(config.limits),
     };
-    let mut seg = Segment {
-        q: vec![Vec::new(); model.nv()],
-        base: vec![Vec::new(); 6],
-        ..Default::default()
-    };
+    let mut seg = Segment::with_capacity(model.nv(), if offline { frames.len() } else { 0 });
     let delay_frames = (pipeline.delay_ns as f64 * 1e-9 * rate_hz).round() as u64;
     let started = Instant::now();
     for f in frames {
@@ -447,21 +454,37 @@ fn lifts(rows: &[Row], loads: &[(u64, f64)], l5s1: &L5S1Outputs, lift_nm: f64) -
     out
 }
 
-/// Writes `header` and one line per row (CSV, or OpenSim storage with its header).
-fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = String>) -> Result<()> {
+type Table = TableWriter<std::io::BufWriter<std::fs::File>>;
+
+/// Writes `header` and `n` rows, row `i` by `row(table, i)` (CSV, or OpenSim storage
+/// with its header).
+fn write_table(
+    path: &Path,
+    sep: u8,
+    header: &str,
+    n: usize,
+    mut row: impl FnMut(&mut Table, usize),
+) -> Result<()> {
     let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "{header}")?;
-    for r in rows {
-        writeln!(w, "{r}")?;
-    }
-    w.flush().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    let mut t = TableWriter::new(std::io::BufWriter::with_capacity(1 << 16, file), sep);
+    let mut write = || -> std::io::Result<()> {
+        t.line(header)?;
+        for i in 0..n {
+            row(&mut t, i);
+            t.end_row()?;
+        }
+        Ok(())
+    };
+    write()
+        .and_then(|_| t.finish().map(drop))
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let model = args.body.build()?;
+    let started = Instant::now();
     let input = read(&args.file)?;
+    let read_s = started.elapsed().as_secs_f64();
     let frames = &input.frames;
     if frames.is_empty() {
         bail!("{}: no IMU frames", args.file.display());
@@ -483,98 +506,107 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let t0 = a.rows.first().map_or(0, |r| r.time_ns);
     let secs = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
+    let written = Instant::now();
+    let rows = &a.rows;
     let q_names: Vec<String> = model.variable_frames.iter().map(|f| format!("q_{f}")).collect();
-    write_csv(
+    write_table(
         &out.join("joints.csv"),
+        b',',
         &format!("time_s,sequence,{}", q_names.join(",")),
-        a.rows.iter().map(|r| {
-            let q: Vec<String> = r.q.iter().map(|v| format!("{v:.6}")).collect();
-            format!("{:.3},{},{}", secs(r.time_ns), r.sequence, q.join(","))
-        }),
+        rows.len(),
+        |t, i| {
+            let r = &rows[i];
+            t.num(secs(r.time_ns), 3).int(r.sequence);
+            r.q.iter().for_each(|v| _ = t.num(*v, 6));
+        },
     )?;
     let out_names: Vec<&str> = model.outputs.iter().map(|o| o.name.as_str()).collect();
-    write_csv(
+    write_table(
         &out.join("loads.csv"),
+        b',',
         &format!(
             "time_s,sequence,hand_load_kg,{},l5s1_compression_n",
             out_names.join(",")
         ),
-        a.rows.iter().map(|r| {
-            let n: Vec<String> = r.named.iter().map(|v| format!("{v:.3}")).collect();
-            format!(
-                "{:.3},{},{:.2},{},{:.1}",
-                secs(r.time_ns),
-                r.sequence,
-                r.hand_load_kg,
-                n.join(","),
-                r.compression_n
-            )
-        }),
+        rows.len(),
+        |t, i| {
+            let r = &rows[i];
+            t.num(secs(r.time_ns), 3).int(r.sequence).num(r.hand_load_kg, 2);
+            r.named.iter().for_each(|v| _ = t.num(*v, 3));
+            t.num(r.compression_n, 1);
+        },
     )?;
-    write_csv(
+    write_table(
         &out.join("alerts.csv"),
+        b',',
         "phase,quantity,severity,level,start_s,end_s,peak,impulse",
-        a.alerts.iter().map(|e| {
-            format!(
-                "{},{},{:?},{},{:.3},{},{:.1},{:.1}",
-                if e.phase == Phase::Start { "start" } else { "end" },
-                e.quantity.name(),
-                e.severity,
-                e.level,
-                secs(e.start_ns),
-                if e.phase == Phase::End {
-                    format!("{:.3}", secs(e.end_ns))
-                } else {
-                    String::new()
-                },
-                e.peak,
-                e.impulse
-            )
-        }),
+        a.alerts.len(),
+        |t, i| {
+            let e = &a.alerts[i];
+            t.text(if e.phase == Phase::Start { "start" } else { "end" })
+                .text(e.quantity.name())
+                .text(e.severity.name())
+                .num(e.level, 1)
+                .num(secs(e.start_ns), 3);
+            if e.phase == Phase::End {
+                t.num(secs(e.end_ns), 3);
+            } else {
+                t.text("");
+            }
+            t.num(e.peak, 1).num(e.impulse, 1);
+        },
     )?;
     // OpenSim storage files: joint angles (.mot, degrees) and named joint loads (.sto).
-    write_csv(
+    write_table(
         &out.join("joints.mot"),
+        b'\t',
         &format!(
             "joints\nversion=1\nnRows={}\nnColumns={}\ninDegrees=yes\nendheader\ntime\t{}",
-            a.rows.len(),
+            rows.len(),
             q_names.len() + 1,
             q_names.join("\t")
         ),
-        a.rows.iter().map(|r| {
-            let q: Vec<String> = r.q.iter().map(|v| format!("{:.6}", v.to_degrees())).collect();
-            format!("{:.6}\t{}", secs(r.time_ns), q.join("\t"))
-        }),
+        rows.len(),
+        |t, i| {
+            let r = &rows[i];
+            t.num(secs(r.time_ns), 6);
+            r.q.iter().for_each(|v| _ = t.num(v.to_degrees(), 6));
+        },
     )?;
-    write_csv(
+    write_table(
         &out.join("loads.sto"),
+        b'\t',
         &format!(
             "loads\nversion=1\nnRows={}\nnColumns={}\ninDegrees=no\nendheader\ntime\t{}\tl5s1_compression_n",
-            a.rows.len(),
+            rows.len(),
             out_names.len() + 2,
             out_names.join("\t")
         ),
-        a.rows.iter().map(|r| {
-            let n: Vec<String> = r.named.iter().map(|v| format!("{v:.6}")).collect();
-            format!("{:.6}\t{}\t{:.3}", secs(r.time_ns), n.join("\t"), r.compression_n)
-        }),
+        rows.len(),
+        |t, i| {
+            let r = &rows[i];
+            t.num(secs(r.time_ns), 6);
+            r.named.iter().for_each(|v| _ = t.num(*v, 6));
+            t.num(r.compression_n, 3);
+        },
     )?;
-    write_csv(
+    write_table(
         &out.join("lifts.csv"),
+        b',',
         "lift,start_s,end_s,peak_extension_nm,peak_lateral_flexion_nm,peak_twist_nm,peak_compression_n",
-        a.lifts.iter().enumerate().map(|(i, l)| {
-            format!(
-                "{},{:.3},{:.3},{:.1},{:.1},{:.1},{:.0}",
-                i + 1,
-                secs(l.start_ns),
-                secs(l.end_ns),
-                l.peaks[0],
-                l.peaks[1],
-                l.peaks[2],
-                l.peaks[3]
-            )
-        }),
+        a.lifts.len(),
+        |t, i| {
+            let l = &a.lifts[i];
+            t.int(i as u64 + 1)
+                .num(secs(l.start_ns), 3)
+                .num(secs(l.end_ns), 3)
+                .num(l.peaks[0], 1)
+                .num(l.peaks[1], 1)
+                .num(l.peaks[2], 1)
+                .num(l.peaks[3], 0);
+        },
     )?;
+    let written = written.elapsed().as_secs_f64();
     println!(
         "{}: {} frames ({} skipped), {} filtering, {:.0} frames/s through the pipeline",
         args.file.display(),
@@ -586,6 +618,11 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             "live"
         },
         a.frames_per_s
+    );
+    println!(
+        "wall time {:.2} s: reading {read_s:.2} s, pipeline {:.2} s, writing {written:.2} s",
+        started.elapsed().as_secs_f64(),
+        frames.len() as f64 / a.frames_per_s
     );
     println!(
         "{:>4} {:>9} {:>9} {:>14} {:>14} {:>10} {:>14}",

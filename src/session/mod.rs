@@ -7,3 +7,4 @@ pub mod inspect;
 pub mod opensim;
 pub mod record;
 pub mod replay;
+pub mod table;
