@@ -202,7 +202,8 @@ enum Core {
     },
     SavitzkyGolay {
         weights: [Vec<f64>; 3],
-        /// `window` samples per channel, a ring starting at `head`.
+        /// `window` samples per channel, a ring starting at `head`, stored twice over
+        /// (`2 window` values) so that the window is always one contiguous run.
         ring: Vec<f64>,
         head: usize,
     },
@@ -240,7 +241,7 @@ impl ChannelFilter {
                 }
                 let weights = savitzky_golay_weights(half_window);
                 Core::SavitzkyGolay {
-                    ring: vec![0.0; weights[0].len() * channels],
+                    ring: vec![0.0; 2 * weights[0].len() * channels],
                     weights,
                     head: 0,
                 }
@@ -292,8 +293,8 @@ impl ChannelFilter {
             let prime = !self.primed;
             self.primed = true;
             for c in 0..self.channels {
-                let window = ring_push(&mut ring[c * n..(c + 1) * n], *head, x[c], prime);
-                value[c] = window.zip(&weights[0]).map(|(s, w)| s * w).sum();
+                let window = ring_push(&mut ring[2 * c * n..2 * (c + 1) * n], *head, x[c], prime);
+                value[c] = window.iter().zip(&weights[0]).map(|(s, w)| s * w).sum();
             }
             *head = (*head + 1) % n;
         } else {
@@ -332,12 +333,14 @@ impl ChannelFilter {
             Core::SavitzkyGolay { weights, ring, head } => {
                 let n = weights[0].len();
                 for c in 0..self.channels {
-                    let window = ring_push(&mut ring[c * n..(c + 1) * n], *head, x[c], prime);
+                    let window = ring_push(&mut ring[2 * c * n..2 * (c + 1) * n], *head, x[c], prime);
                     let (mut v, mut d, mut a) = (0.0, 0.0, 0.0);
-                    for (k, &s) in window.enumerate() {
-                        v += weights[0][k] * s;
-                        d += weights[1][k] * s;
-                        a += weights[2][k] * s;
+                    for (((&s, w0), w1), w2) in
+                        window.iter().zip(&weights[0]).zip(&weights[1]).zip(&weights[2])
+                    {
+                        v += w0 * s;
+                        d += w1 * s;
+                        a += w2 * s;
                     }
                     value[c] = v;
                     rate[c] = d / dt;
@@ -349,16 +352,17 @@ impl ChannelFilter {
     }
 }
 
-/// Writes `x` at `head` of one channel's ring (filling it with `x` when `prime`) and
-/// returns the window, oldest sample first.
-fn ring_push(r: &mut [f64], head: usize, x: f64, prime: bool) -> impl Iterator<Item = &f64> {
+/// Writes `x` at `head` of one channel's doubled ring (filling it with `x` when
+/// `prime`) and returns the window, oldest sample first.
+fn ring_push(r: &mut [f64], head: usize, x: f64, prime: bool) -> &[f64] {
     if prime {
-        r.iter_mut().for_each(|v| *v = x);
+        r.fill(x);
     }
+    let n = r.len() / 2;
     r[head] = x;
-    // The oldest sample sits just after the newest: two contiguous runs.
-    let (newer, older) = r.split_at(head + 1);
-    older.iter().chain(newer)
+    r[head + n] = x;
+    // The oldest sample sits just after the newest; its copies continue the run.
+    &r[head + 1..head + 1 + n]
 }
 
 /// One sample through a cascade in transposed direct form II; returns its output.
