@@ -178,6 +178,32 @@ mod offline {
         )
     }
 
+    /// Of an `analyze` plot: its size, the pixels of either alert fill in the bottom
+    /// (compression) panel, and the dark (text) pixels in the title strip.
+    fn plot_pixels(path: &std::path::Path) -> ((u32, u32), usize, usize) {
+        use ergostream::session::plot::{CRITICAL_FILL, WARNING_FILL};
+        let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        let (w, h) = (info.width as usize, info.height as usize);
+        let px = |x: usize, y: usize| {
+            let i = 3 * (y * w + x);
+            (buf[i], buf[i + 1], buf[i + 2])
+        };
+        let fills = [WARNING_FILL, CRITICAL_FILL].map(|c| (c.0, c.1, c.2));
+        let alert = (3 * h / 4..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| fills.contains(&px(x, y)))
+            .count();
+        let text = (0..30)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| px(x, y).0 < 100)
+            .count();
+        ((info.width, info.height), alert, text)
+    }
+
     fn rmse_percent(stdout: &str) -> f64 {
         let line = stdout
             .lines()
@@ -208,6 +234,13 @@ mod offline {
                 assert!(ok, "{err}");
                 let pct = rmse_percent(&stdout);
                 assert!(pct <= 5.0, "{task} {mode}: {pct} %\n{stdout}");
+                // Every paper task crosses the compression action limit: shaded.
+                let (size, alert, text) = plot_pixels(&out.join("l5s1.png"));
+                assert_eq!(size, ergostream::session::plot::SIZE);
+                assert!(
+                    alert > 1000 && text > 100,
+                    "{task} {mode}: {alert} alert, {text} text pixels"
+                );
             }
         }
         let (ok, stdout, _) = ergostream(&["inspect", data.join("truncated.ergo").to_str().unwrap()]);
@@ -224,6 +257,11 @@ mod offline {
         ]);
         assert!(ok, "{err}");
         assert!(stdout.contains("0 alerts"), "{stdout}");
+        let (_, alert, text) = plot_pixels(&out.join("l5s1.png"));
+        assert!(
+            alert == 0 && text > 100,
+            "standing: {alert} alert, {text} text pixels"
+        );
     }
 
     /// A simulated session written to a file analyses within #4's figures, both ways;

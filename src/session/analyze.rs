@@ -7,8 +7,9 @@
 //!   joint angles and the raw base signals; rates and accelerations are central
 //!   differences; nothing is delayed.
 //!
-//! Writes `joints.csv`, `loads.csv`, `alerts.csv`, `lifts.csv` and the OpenSim files
-//! `joints.mot` (angles in degrees) and `loads.sto` into `--out` and
+//! Writes `joints.csv`, `loads.csv`, `alerts.csv`, `lifts.csv`, the OpenSim files
+//! `joints.mot` (angles in degrees) and `loads.sto`, and the plot `l5s1.png` into
+//! `--out` and
 //! prints the per-lift peaks (the paper's table 7 quantities). A lift is an episode
 //! with a hand load above zero (from the session's hand-load records), or without
 //! them, an episode of L5/S1 extension above the lift level.
@@ -45,6 +46,13 @@ pub struct AnalyzeArgs {
     /// Output folder (default: next to the file, `<name>_analysis`).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Service configuration (TOML): its limits for the session's subject apply, and
+    /// with `--live` its filter.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// No PNG plot.
+    #[arg(long)]
+    pub no_plot: bool,
     #[command(flatten)]
     pub body: BodyArgs,
 }
@@ -101,6 +109,7 @@ pub struct Input {
     pub loads: Vec<(u64, f64)>,
     pub truth: Vec<TruthFrame>,
     pub damage: Option<String>,
+    pub subject_id: u32,
 }
 
 /// Reads a session's IMU frames, hand-load changes and truth.
@@ -124,6 +133,7 @@ pub fn read(path: &Path) -> Result<Input> {
     }
     Ok(Input {
         rate_hz: reader.header.rate_hz,
+        subject_id: reader.header.subject_id,
         frames,
         loads,
         truth,
@@ -282,19 +292,17 @@ impl Offline<'_> {
     }
 }
 
-/// Runs the analysis of the frames of a session recorded at `rate_hz`.
+/// Runs the analysis of the frames of a session recorded at `config.rate_hz` (with
+/// `offline`, `config.filter` is not used).
 pub fn analyze(
     model: &Model,
     frames: &[ImuFrame],
     loads: &[(u64, f64)],
-    rate_hz: f64,
+    config: PipelineConfig,
     offline: bool,
 ) -> Result<Analysis> {
     let l5s1 = L5S1Outputs::find(model)?;
-    let config = PipelineConfig {
-        rate_hz,
-        ..PipelineConfig::default()
-    };
+    let rate_hz = config.rate_hz;
     let mut pipeline = SubjectPipeline::new(model, config)?;
     if offline {
         pipeline = pipeline.raw_only();
@@ -493,7 +501,17 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         eprintln!("warning: {d}; analysing the records before it");
     }
     let offline = !args.live;
-    let mut a = analyze(&model, frames, &input.loads, input.rate_hz, offline)?;
+    let service = match &args.config {
+        Some(p) => crate::service::ServiceConfig::load(p)?,
+        None => crate::service::ServiceConfig::default(),
+    };
+    let config = PipelineConfig {
+        rate_hz: input.rate_hz,
+        limits: service.limits_for(input.subject_id),
+        filter: crate::pipeline::filter_choice(&service.filter).context("filter")?,
+        ..PipelineConfig::default()
+    };
+    let mut a = analyze(&model, frames, &input.loads, config, offline)?;
     a.damage = input.damage.clone();
     a.truth_rmse = compare(&model, &a.rows, &input.truth)?;
     let out = args.out.clone().unwrap_or_else(|| {
@@ -606,6 +624,33 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
                 .num(l.peaks[3], 0);
         },
     )?;
+    if !args.no_plot {
+        let l5s1 = L5S1Outputs::find(&model)?;
+        let series = super::plot::Series {
+            time_s: rows.iter().map(|r| secs(r.time_ns)).collect(),
+            values: [
+                rows.iter().map(|r| r.named[l5s1.moments[0]]).collect(),
+                rows.iter().map(|r| r.named[l5s1.moments[1]]).collect(),
+                rows.iter().map(|r| r.named[l5s1.moments[2]]).collect(),
+                rows.iter().map(|r| r.compression_n).collect(),
+            ],
+        };
+        let name = args
+            .file
+            .file_name()
+            .map_or("session".into(), |n| n.to_string_lossy());
+        super::plot::l5s1_png(
+            &out.join("l5s1.png"),
+            &format!(
+                "{name}: L5/S1 loads ({})",
+                if offline { "zero-phase" } else { "live filter" }
+            ),
+            &series,
+            &a.alerts,
+            t0,
+            &config.limits,
+        )?;
+    }
     let written = written.elapsed().as_secs_f64();
     println!(
         "{}: {} frames ({} skipped), {} filtering, {:.0} frames/s through the pipeline",

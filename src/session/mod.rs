@@ -5,6 +5,7 @@ pub mod analyze;
 pub mod format;
 pub mod inspect;
 pub mod opensim;
+pub mod plot;
 pub mod record;
 pub mod replay;
 pub mod table;

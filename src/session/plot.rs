@@ -1,0 +1,221 @@
+//! PNG plot of an analysis: L5/S1 extension, lateral flexion and twist moments and
+//! disc compression over time, one panel each, with the alert levels drawn as lines
+//! and every alert shaded from its start to its end (orange: warning, red: critical).
+//!
+//! Long sessions are drawn as a min/max envelope per pixel column, so peaks survive.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::pipeline::monitor::{Alert, Limits, Phase, Quantity, Severity};
+
+/// Width and height of the image, px.
+pub const SIZE: (u32, u32) = (1600, 1400);
+
+/// The time series to plot: seconds from the first row and, per
+/// [`Quantity::ALL`], the values (N m, N).
+pub struct Series {
+    pub time_s: Vec<f64>,
+    pub values: [Vec<f64>; 4],
+}
+
+/// Why a plot could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("plotting {path}: {message}")]
+pub struct PlotError {
+    pub path: String,
+    pub message: String,
+}
+
+/// Fill of an alert span.
+pub const WARNING_FILL: RGBColor = RGBColor(255, 200, 120);
+pub const CRITICAL_FILL: RGBColor = RGBColor(255, 140, 140);
+const LINE: RGBColor = RGBColor(20, 60, 160);
+const WARNING_LINE: RGBColor = RGBColor(230, 130, 0);
+const CRITICAL_LINE: RGBColor = RGBColor(200, 0, 0);
+
+const FONT: &str = "sans-serif";
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // DejaVu Sans (Bitstream Vera licence) embedded by the `dejavu` crate.
+        if plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_err() {
+            tracing::warn!("embedded font not usable: plot labels will be missing");
+        }
+    });
+}
+
+/// At most `2 columns` points that keep each column's smallest and largest value, in
+/// time order.
+pub fn envelope(t: &[f64], v: &[f64], columns: usize) -> Vec<(f64, f64)> {
+    let n = t.len().min(v.len());
+    if n <= 2 * columns || columns == 0 {
+        return t.iter().copied().zip(v.iter().copied()).take(n).collect();
+    }
+    let per = n.div_ceil(columns);
+    let mut out = Vec::with_capacity(2 * columns);
+    for start in (0..n).step_by(per) {
+        let end = (start + per).min(n);
+        let (mut lo, mut hi) = (start, start);
+        for k in start..end {
+            if v[k] < v[lo] {
+                lo = k;
+            }
+            if v[k] > v[hi] {
+                hi = k;
+            }
+        }
+        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        out.push((t[a], v[a]));
+        if b != a {
+            out.push((t[b], v[b]));
+        }
+    }
+    out
+}
+
+/// Draws `series` with `alerts` (times in s from the series' start, `t0_ns` the
+/// sensor time of that start) and the alert levels of `limits` into a PNG at `path`.
+pub fn l5s1_png(
+    path: &Path,
+    title: &str,
+    series: &Series,
+    alerts: &[Alert],
+    t0_ns: u64,
+    limits: &Limits,
+) -> Result<(), PlotError> {
+    register_font();
+    let err = |e: &dyn std::fmt::Display| PlotError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let t_end = series.time_s.last().copied().unwrap_or(0.0).max(1e-3);
+    let secs = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let root = root.titled(title, (FONT, 26)).map_err(|e| err(&e))?;
+    let panels = root.split_evenly((4, 1));
+    for (k, (q, area)) in Quantity::ALL.iter().zip(panels.iter()).enumerate() {
+        let v = &series.values[k];
+        let levels = limits.levels(*q);
+        let two_sided = matches!(q, Quantity::LateralFlexion | Quantity::Twist);
+        let mut lo = v.iter().copied().fold(0.0f64, f64::min);
+        let mut hi = v.iter().copied().fold(0.0f64, f64::max);
+        for l in [levels.warning, levels.critical].into_iter().flatten() {
+            hi = hi.max(l);
+            if two_sided {
+                lo = lo.min(-l);
+            }
+        }
+        let pad = ((hi - lo) * 0.05).max(1.0);
+        let (lo, hi) = (lo - pad, hi + pad);
+        let name = match q {
+            Quantity::Extension => "L5/S1 extension moment",
+            Quantity::LateralFlexion => "L5/S1 lateral flexion moment",
+            Quantity::Twist => "L5/S1 twist moment",
+            Quantity::Compression => "L5/S1 compression",
+        };
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .caption(name, (FONT, 20))
+            .x_label_area_size(36)
+            .y_label_area_size(80)
+            .build_cartesian_2d(0.0..t_end, lo..hi)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc(q.unit())
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 16))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| err(&e))?;
+        let spans = alerts
+            .iter()
+            .filter(|a| a.phase == Phase::End && a.quantity == *q)
+            .map(|a| {
+                let fill = match a.severity {
+                    Severity::Warning => WARNING_FILL,
+                    Severity::Critical => CRITICAL_FILL,
+                };
+                Rectangle::new([(secs(a.start_ns), lo), (secs(a.end_ns), hi)], fill.filled())
+            });
+        chart.draw_series(spans).map_err(|e| err(&e))?;
+        for (level, color) in [(levels.warning, WARNING_LINE), (levels.critical, CRITICAL_LINE)] {
+            let Some(l) = level else { continue };
+            let sides: &[f64] = if two_sided { &[1.0, -1.0] } else { &[1.0] };
+            for s in sides {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        [(0.0, s * l), (t_end, s * l)],
+                        8,
+                        6,
+                        color.stroke_width(2),
+                    ))
+                    .map_err(|e| err(&e))?;
+            }
+        }
+        let columns = area.dim_in_pixel().0 as usize;
+        chart
+            .draw_series(LineSeries::new(
+                envelope(&series.time_s, v, columns),
+                LINE.stroke_width(1),
+            ))
+            .map_err(|e| err(&e))?
+            .label("estimate")
+            .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], LINE.stroke_width(2)));
+        if k == 0 {
+            for (label, fill) in [("warning alert", WARNING_FILL), ("critical alert", CRITICAL_FILL)] {
+                chart
+                    .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+                    .map_err(|e| err(&e))?
+                    .label(label)
+                    .legend(move |(x, y)| Rectangle::new([(x - 10, y - 6), (x + 10, y + 6)], fill.filled()));
+            }
+            for (label, color) in [("warning level", WARNING_LINE), ("critical level", CRITICAL_LINE)] {
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                    .map_err(|e| err(&e))?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x - 10, y), (x + 10, y)], color.stroke_width(2))
+                    });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font((FONT, 15))
+                .draw()
+                .map_err(|e| err(&e))?;
+        }
+    }
+    root.present().map_err(|e| err(&e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::envelope;
+
+    #[test]
+    fn the_envelope_keeps_every_columns_extremes_in_time_order() {
+        let t: Vec<f64> = (0..10_000).map(|k| k as f64 * 0.01).collect();
+        let v: Vec<f64> = t
+            .iter()
+            .map(|t| (t * 7.0).sin() + if (t - 50.0).abs() < 0.005 { 9.0 } else { 0.0 })
+            .collect();
+        let e = envelope(&t, &v, 100);
+        assert!(e.len() <= 200);
+        assert!(e.windows(2).all(|w| w[0].0 < w[1].0));
+        let max = e.iter().map(|p| p.1).fold(f64::MIN, f64::max);
+        let min = e.iter().map(|p| p.1).fold(f64::MAX, f64::min);
+        assert_eq!(max, v.iter().copied().fold(f64::MIN, f64::max));
+        assert_eq!(min, v.iter().copied().fold(f64::MAX, f64::min));
+        assert_eq!(envelope(&t[..50], &v[..50], 100).len(), 50);
+    }
+}
