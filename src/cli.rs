@@ -50,9 +50,9 @@ pub enum Command {
     /// The whole pipeline over a session file, in-process: CSV results and per-lift peaks.
     Analyze(crate::session::analyze::AnalyzeArgs),
     /// Write a session's sensor orientations as an OpenSim OpenSense .sto table.
-    Export(crate::session::opensim::ExportArgs),
+    Export(crate::session::interchange::ExportArgs),
     /// Read an OpenSim OpenSense orientation .sto table into a session file.
-    Import(crate::session::opensim::ImportArgs),
+    Import(crate::session::interchange::ImportArgs),
     /// What a session file holds: header, duration, gaps, dropouts, load changes.
     Inspect(crate::session::inspect::InspectArgs),
     /// Publish a control message (calibrate) or a hand load to the service.
@@ -231,8 +231,8 @@ pub fn run(cli: Cli) -> Result<()> {
             quiet_on_closed_pipe();
             crate::session::inspect::run(&args)
         }
-        Command::Export(args) => crate::session::opensim::export(&args),
-        Command::Import(args) => crate::session::opensim::import(&args),
+        Command::Export(args) => crate::session::interchange::export(&args),
+        Command::Import(args) => crate::session::interchange::import(&args),
         Command::Analyze(args) => {
             quiet_on_closed_pipe();
             crate::session::analyze::run(&args)

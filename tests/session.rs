@@ -264,6 +264,80 @@ mod offline {
         );
     }
 
+    /// Rows of an analysis table (header dropped), as numbers.
+    fn table(path: &std::path::Path) -> Vec<Vec<f64>> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+            .collect()
+    }
+
+    /// A shipped session exported as tables and imported again analyses like the
+    /// session: through CSV (with rates, accelerations and hand load) the loads agree
+    /// to the tables' last digit (live: except the rows where a load change moved to
+    /// the next row); through OpenSense `.sto` (orientations only: rates derived,
+    /// stillness judged on orientations) the offline joint angles agree to 1e-5 rad.
+    #[test]
+    fn exported_tables_import_and_analyse_like_the_session() {
+        let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("replay_data");
+        let session = data.join("stoop-asymmetric-close.ergo");
+        let dir = tempfile::tempdir().unwrap();
+        let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+        let (ok, _, err) = ergostream(&[
+            "export",
+            session.to_str().unwrap(),
+            "--csv",
+            &p("s.csv"),
+            "--orientations",
+            &p("s.sto"),
+        ]);
+        assert!(ok, "{err}");
+        for table in ["s.csv", "s.sto"] {
+            let (ok, _, err) = ergostream(&["import", &p(table), "--out", &p(&format!("{table}.ergo"))]);
+            assert!(ok, "{err}");
+        }
+        for mode in ["--offline", "--live"] {
+            let analyse = |file: &str, out: &str| {
+                let (ok, _, err) = ergostream(&["analyze", file, mode, "--no-plot", "--out", &p(out)]);
+                assert!(ok, "{err}");
+                (
+                    table(&dir.path().join(out).join("loads.csv")),
+                    table(&dir.path().join(out).join("joints.csv")),
+                )
+            };
+            let (loads, joints) = analyse(session.to_str().unwrap(), "original");
+            let (csv_loads, _) = analyse(&p("s.csv.ergo"), "csv");
+            assert_eq!(csv_loads.len(), loads.len(), "{mode}");
+            let mut moved = 0;
+            for (a, b) in loads.iter().zip(&csv_loads) {
+                if a[2] != b[2] {
+                    moved += 1; // hand load differs: a change one row later
+                    continue;
+                }
+                // Moments with 3 decimals, compression (last) with 1.
+                for (k, (x, y)) in a.iter().zip(b).enumerate().skip(3) {
+                    let digit = if k + 1 == a.len() { 0.1 } else { 0.001 };
+                    assert!((x - y).abs() <= 1.1 * digit, "{mode} t={}: {x} vs {y}", a[0]);
+                }
+            }
+            assert!(
+                moved <= if mode == "--live" { 4 } else { 0 },
+                "{mode}: {moved} rows"
+            );
+            if mode == "--offline" {
+                let (_, sto_joints) = analyse(&p("s.sto.ergo"), "sto");
+                assert_eq!(sto_joints.len(), joints.len());
+                for (a, b) in joints.iter().zip(&sto_joints) {
+                    for (x, y) in a[2..].iter().zip(&b[2..]) {
+                        assert!((x - y).abs() <= 1e-5, "t={}: {x} vs {y}", a[0]);
+                    }
+                }
+            }
+        }
+    }
+
     /// A simulated session written to a file analyses within #4's figures, both ways;
     /// a truncated copy still analyses up to the damage.
     #[test]
@@ -317,7 +391,9 @@ mod offline {
 }
 
 mod opensense {
-    use ergostream::session::opensim::{parse_map, read_orientations, write_orientations, World};
+    use ergostream::session::interchange::{derive_rates, parse_map, World};
+    use ergostream::session::opensim::{read_orientations, write_orientations};
+    use ergostream::session::orientation_csv;
     use ergostream_proto::{ImuFrame, SensorSite};
 
     fn frames() -> Vec<ImuFrame> {
@@ -420,5 +496,206 @@ mod opensense {
             parse_map("x = elbow\n", "m.txt").unwrap_err().to_string(),
             "m.txt:1: x: unknown sensor `elbow`"
         );
+    }
+
+    /// The largest difference between two frames' orientations (either sign of the
+    /// quaternion), angular rates and free accelerations.
+    fn frame_difference(a: &ImuFrame, b: &ImuFrame) -> [f64; 3] {
+        let mut worst = [0.0f64; 3];
+        for i in 0..16 {
+            if a.valid_mask & (1 << i) == 0 {
+                continue;
+            }
+            let (p, q) = (&a.samples[i], &b.samples[i]);
+            let (u, v) = (p.orientation_wxyz, q.orientation_wxyz);
+            let same = (0..4).map(|k| (u[k] - v[k]).abs()).fold(0.0, f32::max);
+            let flipped = (0..4).map(|k| (u[k] + v[k]).abs()).fold(0.0, f32::max);
+            let rate = (0..3)
+                .map(|k| (p.gyro_sensor[k] - q.gyro_sensor[k]).abs())
+                .fold(0.0, f32::max);
+            let acc = (0..3)
+                .map(|k| (p.free_acc_world[k] - q.free_acc_world[k]).abs())
+                .fold(0.0, f32::max);
+            worst[0] = worst[0].max(same.min(flipped) as f64);
+            worst[1] = worst[1].max(rate as f64);
+            worst[2] = worst[2].max(acc as f64);
+        }
+        worst
+    }
+
+    /// CSV export then import gives the same frames: orientations, angular rates and
+    /// free accelerations to 1e-6, gaps and missing samples kept, the hand load's
+    /// changes at their rows, the rate from the comment; in either world convention.
+    #[test]
+    fn orientation_csv_round_trips() {
+        let original = frames();
+        let t0 = original[0].timestamp_ns;
+        let loads = [(t0 + 1_234_567_890, 10.0), (t0 + 3_000_000_000, 0.0)];
+        for world in [World::ZUp, World::YUp] {
+            let mut text = Vec::new();
+            orientation_csv::write(&original, &loads, 100.0, world, &mut text).unwrap();
+            let text = String::from_utf8(text).unwrap();
+            let imported = orientation_csv::read(&text, "t.csv", world, &[], 1, None).unwrap();
+            assert!(imported.ignored.is_empty() && imported.duplicate_rows == 0);
+            assert_eq!(
+                (imported.rate_hz, imported.rates_mask, imported.free_acc_mask),
+                (100.0, 0xffff, 0xffff)
+            );
+            let back = &imported.frames;
+            assert_eq!(back.len(), original.len());
+            let mut worst = [0.0f64; 3];
+            for (a, b) in original.iter().zip(back) {
+                assert_eq!(a.sequence - original[0].sequence, b.sequence - back[0].sequence);
+                assert_eq!(a.valid_mask, b.valid_mask);
+                let d = frame_difference(a, b);
+                (0..3).for_each(|k| worst[k] = worst[k].max(d[k]));
+            }
+            assert!(worst.iter().all(|w| *w <= 1e-6), "{world:?}: {worst:?}");
+            // Each change lands on the first row at or after it.
+            let row_of = |t: u64| original.iter().position(|f| f.timestamp_ns >= t).unwrap();
+            let b0 = back[0].timestamp_ns;
+            let got: Vec<(usize, f64)> = imported
+                .hand_loads
+                .iter()
+                .map(|&(t, kg)| (back.iter().position(|f| f.timestamp_ns == t).unwrap(), kg))
+                .collect();
+            assert_eq!(
+                got,
+                vec![(0, 0.0), (row_of(loads[0].0), 10.0), (row_of(loads[1].0), 0.0)]
+            );
+            assert!(b0 > 0);
+        }
+    }
+
+    #[test]
+    fn bad_csv_tables_name_line_and_column() {
+        let read = |text: &str| orientation_csv::read(text, "t.csv", World::ZUp, &[], 1, None);
+        let q = "waist_qw,waist_qx,waist_qy,waist_qz";
+        let good =
+            format!("# from another system\ntime_s,{q},extra\n0.00,1,0,0,0,x\n0.01,,,,,x\n0.02,1,0,0,0,x\n");
+        let ok = read(&good).unwrap();
+        assert_eq!(ok.rate_hz, 100.0);
+        assert_eq!(ok.ignored, vec!["extra".to_string()]);
+        let masks: Vec<u32> = ok.frames.iter().map(|f| f.valid_mask).collect();
+        assert_eq!(
+            masks,
+            vec![1 << SensorSite::Waist as u32, 0, 1 << SensorSite::Waist as u32]
+        );
+        let cases = [
+            (
+                "time_s,waist_qw,waist_qx,waist_qy\n0,1,0,0\n".to_string(),
+                "t.csv:1: waist_qz: missing: sensor waist needs all of _qw, _qx, _qy, _qz",
+            ),
+            (
+                format!("t,{q}\n0,1,0,0,0\n"),
+                "t.csv:1: header: no `time_s` column",
+            ),
+            (
+                format!("# rate_hz=100\ntime_s,{q}\n0,1,0,zero,0\n"),
+                "t.csv:3: waist_qy: `zero` is not a number",
+            ),
+            (
+                format!("# rate_hz=100\ntime_s,{q}\n0,2,0,0,0\n"),
+                "t.csv:3: waist_qw: quaternion norm 2 is not 1",
+            ),
+            (
+                format!("time_s,{q}\n0.01,1,0,0,0\n0.00,1,0,0,0\n"),
+                "t.csv:3: time_s: 0 does not follow 0.01",
+            ),
+            (
+                format!("# rate_hz=100\ntime_s,{q},waist_gx\n0,1,0,0,0,0\n"),
+                "t.csv:2: waist_gy: missing: the angular velocity needs all three axes",
+            ),
+            (
+                format!("# rate_hz=100\ntime_s,{q},waist_gx,waist_gy,waist_gz\n0,1,0,0,0,0,,0\n"),
+                "t.csv:3: waist_gy: needed: the sample's quaternion is given",
+            ),
+            (
+                format!("# rate_hz=fast\ntime_s,{q}\n0,1,0,0,0\n"),
+                "t.csv:1: rate_hz: `fast` is not a positive rate",
+            ),
+            (
+                format!("time_s,{q},hand_load_kg\n0,1,0,0,0,-3\n0.01,1,0,0,0,0\n"),
+                "t.csv:2: hand_load_kg: -3 is not a mass in kg",
+            ),
+            (
+                format!("time_s,{q}\n0,1,0,0,0\n"),
+                "t.csv:1: time_s: too few rows to tell the rate: give --rate",
+            ),
+            (
+                format!("time_s,{q},pelvis_imu_qw\n0,1,0,0,0,1\n"),
+                "t.csv:1: pelvis_imu_qw: sensor waist already has columns `waist_*`",
+            ),
+            (
+                format!("# rate_hz=100\ntime_s,{q}\n0,1,0,0\n"),
+                "t.csv:3: row: 4 cells for 5 columns",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = read(&text).unwrap_err().to_string();
+            assert!(e.starts_with(want), "{e}\nwanted {want}");
+        }
+        // A mapped prefix.
+        let map = parse_map("back = t3\n", "m.txt").unwrap();
+        let text = "time_s,back_qw,back_qx,back_qy,back_qz\n0,1,0,0,0\n";
+        let one = orientation_csv::read(text, "t.csv", World::ZUp, &map, 1, Some(60.0)).unwrap();
+        assert_eq!(
+            (one.frames[0].valid_mask, one.rate_hz),
+            (1 << SensorSite::T3 as u32, 60.0)
+        );
+    }
+
+    /// Rates derived from orientations: exact for a constant body rate (to the f32
+    /// quaternions' resolution), and within the central difference's truncation bound
+    /// dt^2 |w''| / 3 for an oscillation; one-sided at a gap.
+    #[test]
+    fn derived_rates_match_closed_forms() {
+        use nalgebra::{UnitQuaternion, Vector3};
+        let dt = 0.01;
+        let frame = |k: u64, r: UnitQuaternion<f64>| {
+            let mut f = ImuFrame {
+                sequence: k,
+                timestamp_ns: 1_000_000_000 + k * 10_000_000,
+                valid_mask: 1,
+                ..Default::default()
+            };
+            f.samples[0].orientation_wxyz = [r.w as f32, r.i as f32, r.j as f32, r.k as f32];
+            f
+        };
+        // Constant body rate w: R(t) = R0 exp(t [w]).
+        let w = Vector3::new(0.7, -1.9, 2.4);
+        let r0 = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+        let mut fs: Vec<ImuFrame> = (0..100)
+            .filter(|k| *k != 50)
+            .map(|k| frame(k, r0 * UnitQuaternion::from_scaled_axis(w * (k as f64 * dt))))
+            .collect();
+        derive_rates(&mut fs, 100.0, 1);
+        for f in &fs {
+            let g = Vector3::from(f.samples[0].gyro_sensor.map(f64::from));
+            assert!((g - w).norm() <= 2e-4, "seq {}: {g:?}", f.sequence);
+            assert_ne!(f.samples[0].status & ergostream_proto::status::GYRO_DERIVED, 0);
+        }
+        // Oscillation about a fixed axis: w(t) = a W cos(W t).
+        let (a, big_w) = (0.8, std::f64::consts::TAU * 1.5);
+        let axis = Vector3::new(1.0, 2.0, -2.0).normalize();
+        let mut fs: Vec<ImuFrame> = (0..200)
+            .map(|k| {
+                frame(
+                    k,
+                    UnitQuaternion::from_scaled_axis(axis * a * (big_w * k as f64 * dt).sin()),
+                )
+            })
+            .collect();
+        derive_rates(&mut fs, 100.0, 1);
+        let bound = dt * dt * a * big_w.powi(3) / 3.0 + 2e-4;
+        for (k, f) in fs.iter().enumerate().skip(1).take(198) {
+            let want = axis * a * big_w * (big_w * k as f64 * dt).cos();
+            let g = Vector3::from(f.samples[0].gyro_sensor.map(f64::from));
+            assert!(
+                (g - want).norm() <= bound,
+                "k {k}: {:e} > {bound:e}",
+                (g - want).norm()
+            );
+        }
     }
 }

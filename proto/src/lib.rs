@@ -109,6 +109,10 @@ pub mod status {
     pub const ACC_SATURATED: u32 = 1 << 1;
     /// Gyroscope saturated.
     pub const GYRO_SATURATED: u32 = 1 << 2;
+    /// Angular velocity derived from the orientations, not measured (imported tables).
+    pub const GYRO_DERIVED: u32 = 1 << 3;
+    /// Free acceleration unknown, written as zero (imported tables).
+    pub const NO_FREE_ACC: u32 = 1 << 4;
 }
 
 /// One sensor's reading. 48 bytes.

@@ -11,7 +11,7 @@
 //! `f_R_sensor = frame0_R_f(0)^T · world_R_frame0^T · world_R_sensor`. Gyroscope biases
 //! are the mean rates over the still window.
 
-use ergostream_proto::{ImuFrame, SensorSite, N_SENSORS};
+use ergostream_proto::{status, ImuFrame, SensorSite, N_SENSORS};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector4};
 
 use crate::dynamics::{forward_kinematics, Data, Pose};
@@ -27,6 +27,11 @@ pub struct StillnessConfig {
     pub max_gyro_rad_s: f64,
     /// Largest free acceleration of any sensor, m/s^2.
     pub max_free_acc_m_s2: f64,
+    /// For samples whose rates were derived from their orientations
+    /// (`status::GYRO_DERIVED`, imported tables), whose rate carries the orientation
+    /// noise divided by the sample period: largest angle from the sensor's mean
+    /// orientation so far in the window, rad.
+    pub max_orientation_spread_rad: f64,
 }
 
 impl Default for StillnessConfig {
@@ -35,6 +40,7 @@ impl Default for StillnessConfig {
             hold_s: 1.0,
             max_gyro_rad_s: 0.15,
             max_free_acc_m_s2: 0.6,
+            max_orientation_spread_rad: 3f64.to_radians(),
         }
     }
 }
@@ -105,9 +111,19 @@ impl Calibrator {
                 if frame.valid_mask & (1 << i) == 0 {
                     return true;
                 }
-                let g = Vector3::from(s.gyro_sensor.map(f64::from));
                 let a = Vector3::from(s.free_acc_world.map(f64::from));
-                g.norm() <= self.config.max_gyro_rad_s && a.norm() <= self.config.max_free_acc_m_s2
+                let turning = if s.status & status::GYRO_DERIVED != 0 {
+                    // Angle to the window's mean so far: |<q, mean>| = cos(angle / 2).
+                    let q = Vector4::from(s.orientation_wxyz.map(f64::from));
+                    let started = self.count > 0 && self.samples[i] > 0;
+                    started && {
+                        let c = q.normalize().dot(&self.quat_sum[i].normalize()).abs().min(1.0);
+                        2.0 * c.acos() > self.config.max_orientation_spread_rad
+                    }
+                } else {
+                    Vector3::from(s.gyro_sensor.map(f64::from)).norm() > self.config.max_gyro_rad_s
+                };
+                !turning && a.norm() <= self.config.max_free_acc_m_s2
             })
     }
 

@@ -4,7 +4,9 @@
 pub mod analyze;
 pub mod format;
 pub mod inspect;
+pub mod interchange;
 pub mod opensim;
+pub mod orientation_csv;
 pub mod plot;
 pub mod record;
 pub mod replay;

@@ -1,0 +1,366 @@
+//! Orientation CSV: the table layout `import` reads from other systems and `export
+//! --csv` writes.
+//!
+//! Comma-separated, one header row, `#` lines are comments; a leading comment
+//! `# rate_hz=R` gives the frame rate (else `--rate`, else 1 / the median time step,
+//! snapped to a whole Hz within 0.2 %). Columns, in any order:
+//! - `time_s` (or `time`): seconds, increasing;
+//! - per sensor, `<sensor>_qw`, `_qx`, `_qy`, `_qz`: the unit quaternion rotating
+//!   sensor coordinates into the world frame (all four required);
+//! - optionally `<sensor>_gx`, `_gy`, `_gz`: angular velocity, sensor frame, rad/s;
+//! - optionally `<sensor>_ax`, `_ay`, `_az`: free acceleration (gravity removed),
+//!   world frame, m/s^2;
+//! - optionally `hand_load_kg`: the mass held in both hands from this row on, kg
+//!   (an empty cell keeps the previous value).
+//!
+//! `<sensor>` is one of our sensor names (`right_foot`, ..., `proto/README.md`), an
+//! OpenSense name (`calcn_r_imu`) or a name from the map file. An empty or `nan` cell
+//! in a quaternion marks the sample missing. Other columns are ignored and listed.
+
+use ergostream_proto::{ImuFrame, SensorSite, N_SENSORS};
+use nalgebra::Vector3;
+
+use super::interchange::{check_time, set_orientation, site_named, FrameSink, Imported, TableError, World};
+use super::table::TableWriter;
+
+/// Column suffixes: quaternion, angular velocity, free acceleration.
+const QUATERNION: [&str; 4] = ["qw", "qx", "qy", "qz"];
+const RATE: [&str; 3] = ["gx", "gy", "gz"];
+const FREE_ACC: [&str; 3] = ["ax", "ay", "az"];
+
+/// Where one sensor's values sit in a row.
+#[derive(Debug, Clone, Copy)]
+struct SensorColumns {
+    site: SensorSite,
+    q: [usize; 4],
+    rate: Option<[usize; 3]>,
+    free_acc: Option<[usize; 3]>,
+}
+
+/// Columns of one sensor prefix, by suffix; `usize::MAX` where absent.
+#[derive(Debug, Clone, Copy)]
+struct Found {
+    q: [usize; 4],
+    rate: [usize; 3],
+    free_acc: [usize; 3],
+}
+
+/// Reads an orientation CSV into IMU frames of `subject` (sensor time = `time_s` plus
+/// 1 s; sequence = time x rate). The rate is `rate_hz`, else the `# rate_hz=` comment,
+/// else from the median time step.
+pub fn read(
+    text: &str,
+    file: &str,
+    world: World,
+    map: &[(String, SensorSite)],
+    subject: u32,
+    rate_hz: Option<f64>,
+) -> Result<Imported, TableError> {
+    let err = TableError::in_file(file);
+    let mut reader = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let header = reader
+        .headers()
+        .map_err(|e| {
+            err(
+                e.position().map_or(1, |p| p.line() as usize),
+                "header",
+                e.to_string(),
+            )
+        })?
+        .clone();
+    let header_line = 1 + text
+        .lines()
+        .position(|l| !l.trim_start().starts_with('#'))
+        .unwrap_or(0);
+    let columns: Vec<&str> = header.iter().collect();
+    let time = columns
+        .iter()
+        .position(|c| *c == "time_s" || *c == "time")
+        .ok_or_else(|| err(header_line, "header", "no `time_s` column".into()))?;
+    let mut found: Vec<(SensorSite, &str, Found)> = Vec::new();
+    let mut ignored = Vec::new();
+    let load = columns.iter().position(|c| *c == "hand_load_kg");
+    for (k, c) in columns.iter().enumerate() {
+        if k == time || Some(k) == load {
+            continue;
+        }
+        let parsed = c.rsplit_once('_').and_then(|(prefix, suffix)| {
+            let site = site_named(prefix, map)?;
+            let slot = |list: &[&str]| list.iter().position(|s| *s == suffix);
+            Some((site, prefix, slot(&QUATERNION), slot(&RATE), slot(&FREE_ACC)))
+        });
+        let Some((site, prefix, q, g, a)) =
+            parsed.filter(|p| p.2.is_some() || p.3.is_some() || p.4.is_some())
+        else {
+            ignored.push(c.to_string());
+            continue;
+        };
+        let i = match found.iter().position(|f| f.0 == site) {
+            Some(i) if found[i].1 != prefix => {
+                return Err(err(
+                    header_line,
+                    c,
+                    format!("sensor {} already has columns `{}_*`", site.name(), found[i].1),
+                ))
+            }
+            Some(i) => i,
+            None => {
+                let none = Found {
+                    q: [usize::MAX; 4],
+                    rate: [usize::MAX; 3],
+                    free_acc: [usize::MAX; 3],
+                };
+                found.push((site, prefix, none));
+                found.len() - 1
+            }
+        };
+        let f = &mut found[i].2;
+        let slot = match (q, g, a) {
+            (Some(j), ..) => &mut f.q[j],
+            (_, Some(j), _) => &mut f.rate[j],
+            (.., Some(j)) => &mut f.free_acc[j],
+            _ => unreachable!("filtered above"),
+        };
+        if *slot != usize::MAX {
+            return Err(err(header_line, c, "a second column of this name".into()));
+        }
+        *slot = k;
+    }
+    let mut sensors = Vec::new();
+    for (site, prefix, f) in &found {
+        let missing = |slots: &[usize], names: &[&str]| {
+            slots
+                .iter()
+                .zip(names)
+                .find(|(s, _)| **s == usize::MAX)
+                .map(|(_, n)| format!("{prefix}_{n}"))
+        };
+        if let Some(m) = missing(&f.q, &QUATERNION) {
+            return Err(err(
+                header_line,
+                &m,
+                format!("missing: sensor {} needs all of _qw, _qx, _qy, _qz", site.name()),
+            ));
+        }
+        let optional =
+            |slots: [usize; 3], names: &[&str], what: &str| -> Result<Option<[usize; 3]>, TableError> {
+                if slots.iter().all(|s| *s == usize::MAX) {
+                    return Ok(None);
+                }
+                match missing(&slots, names) {
+                    Some(m) => Err(err(
+                        header_line,
+                        &m,
+                        format!("missing: {what} needs all three axes"),
+                    )),
+                    None => Ok(Some(slots)),
+                }
+            };
+        sensors.push(SensorColumns {
+            site: *site,
+            q: f.q,
+            rate: optional(f.rate, &RATE, "the angular velocity")?,
+            free_acc: optional(f.free_acc, &FREE_ACC, "the free acceleration")?,
+        });
+    }
+    if sensors.is_empty() {
+        return Err(err(
+            header_line,
+            "header",
+            "no column names one of our sensors".into(),
+        ));
+    }
+
+    let mut rows = Vec::new();
+    for r in reader.records() {
+        let r = r.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line() as usize);
+            match e.kind() {
+                csv::ErrorKind::UnequalLengths {
+                    expected_len, len, ..
+                } => err(line, "row", format!("{len} cells for {expected_len} columns")),
+                _ => err(line, "row", e.to_string()),
+            }
+        })?;
+        let line = r.position().map_or(0, |p| p.line() as usize);
+        let t: f64 = r[time]
+            .parse()
+            .map_err(|_| err(line, columns[time], format!("`{}` is not a number", &r[time])))?;
+        check_time(
+            t,
+            rows.last().map_or(f64::NEG_INFINITY, |r: &(usize, f64, _)| r.1),
+        )
+        .map_err(|m| err(line, columns[time], m))?;
+        rows.push((line, t, r));
+    }
+    let mut stated = None;
+    for (i, l) in text
+        .lines()
+        .enumerate()
+        .take_while(|(_, l)| l.trim_start().starts_with('#'))
+    {
+        if let Some(v) = l
+            .trim_start()
+            .trim_start_matches('#')
+            .trim()
+            .strip_prefix("rate_hz=")
+        {
+            let r = v.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
+            stated = Some(r.ok_or_else(|| err(i + 1, "rate_hz", format!("`{v}` is not a positive rate")))?);
+        }
+    }
+    let rate_hz = match rate_hz.or(stated) {
+        Some(r) => r,
+        None => median_rate(rows.iter().map(|r| r.1)).ok_or_else(|| {
+            err(
+                header_line,
+                columns[time],
+                "too few rows to tell the rate: give --rate".into(),
+            )
+        })?,
+    };
+    let number = |r: &csv::StringRecord, k: usize, line: usize| -> Result<f64, TableError> {
+        let cell = &r[k];
+        if cell.is_empty() {
+            return Ok(f64::NAN);
+        }
+        cell.parse()
+            .map_err(|_| err(line, columns[k], format!("`{cell}` is not a number")))
+    };
+    let from_file = world.file_from_ours().inverse();
+    let mut sink = FrameSink::new(rate_hz, subject);
+    let mut hand_loads: Vec<(u64, f64)> = Vec::new();
+    for (line, t, r) in rows {
+        let mut f = sink.frame_at(t).map_err(|m| err(line, columns[time], m))?;
+        if let Some(k) = load {
+            let kg = number(&r, k, line)?;
+            if !kg.is_nan() {
+                if !(kg.is_finite() && kg >= 0.0) {
+                    return Err(err(line, columns[k], format!("{kg} is not a mass in kg")));
+                }
+                if hand_loads.last().is_none_or(|l| l.1 != kg) {
+                    hand_loads.push((f.timestamp_ns, kg));
+                }
+            }
+        }
+        for s in &sensors {
+            let mut wxyz = [0.0; 4];
+            for (v, &k) in wxyz.iter_mut().zip(&s.q) {
+                *v = number(&r, k, line)?;
+            }
+            if !set_orientation(&mut f, s.site, wxyz, world).map_err(|m| err(line, columns[s.q[0]], m))? {
+                continue;
+            }
+            let vector = |cols: [usize; 3]| -> Result<Vector3<f64>, TableError> {
+                let mut v = Vector3::zeros();
+                for (x, k) in v.iter_mut().zip(cols) {
+                    *x = number(&r, k, line)?;
+                    if !x.is_finite() {
+                        return Err(err(
+                            line,
+                            columns[k],
+                            "needed: the sample's quaternion is given".into(),
+                        ));
+                    }
+                }
+                Ok(v)
+            };
+            let sample = &mut f.samples[s.site as usize];
+            if let Some(cols) = s.rate {
+                sample.gyro_sensor = vector(cols)?.map(|x| x as f32).into();
+            }
+            if let Some(cols) = s.free_acc {
+                sample.free_acc_world = (from_file * vector(cols)?).map(|x| x as f32).into();
+            }
+        }
+        sink.push(f);
+    }
+    let mask = |has: fn(&SensorColumns) -> bool| {
+        sensors
+            .iter()
+            .filter(|s| has(s))
+            .fold(0u32, |m, s| m | 1 << s.site as u32)
+    };
+    Ok(Imported {
+        frames: sink.frames,
+        rate_hz,
+        ignored,
+        duplicate_rows: sink.duplicate_rows,
+        rates_mask: mask(|s| s.rate.is_some()),
+        free_acc_mask: mask(|s| s.free_acc.is_some()),
+        hand_loads,
+    })
+}
+
+/// 1 / the median positive time step: the nearest whole Hz if within 0.2 %, else to
+/// 0.01 Hz.
+fn median_rate(times: impl Iterator<Item = f64>) -> Option<f64> {
+    let times: Vec<f64> = times.collect();
+    let mut steps: Vec<f64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    if steps.is_empty() {
+        return None;
+    }
+    steps.sort_by(f64::total_cmp);
+    let rate = 1.0 / steps[steps.len() / 2];
+    let whole = rate.round();
+    rate.is_finite().then(|| {
+        if (rate - whole).abs() <= 0.002 * rate {
+            whole
+        } else {
+            (rate * 100.0).round() / 100.0
+        }
+    })
+}
+
+/// Writes the frames as an orientation CSV (our sensor names; quaternions, angular
+/// velocities and free accelerations; a missing sample is empty cells) with the hand
+/// load of each frame from the time-ordered `loads` changes (sensor time ns, kg).
+pub fn write(
+    frames: &[ImuFrame],
+    loads: &[(u64, f64)],
+    rate_hz: f64,
+    world: World,
+    out: impl std::io::Write,
+) -> std::io::Result<()> {
+    let mut header = vec!["time_s".to_string(), "hand_load_kg".to_string()];
+    for site in SensorSite::ALL {
+        for suffix in QUATERNION.iter().chain(&RATE).chain(&FREE_ACC) {
+            header.push(format!("{}_{suffix}", site.name()));
+        }
+    }
+    let mut t = TableWriter::new(out, b',');
+    t.line(&format!("# rate_hz={rate_hz}"))?;
+    t.line(&header.join(","))?;
+    let t0 = frames.first().map_or(0, |f| f.timestamp_ns);
+    let to_file = world.file_from_ours();
+    for f in frames {
+        let i = loads.partition_point(|l| l.0 <= f.timestamp_ns);
+        t.num(f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9, 9)
+            .num(i.checked_sub(1).map_or(0.0, |i| loads[i].1), 3);
+        for i in 0..N_SENSORS {
+            if f.valid_mask & (1 << i) == 0 {
+                (0..10).for_each(|_| _ = t.text(""));
+                continue;
+            }
+            let s = &f.samples[i];
+            let [w, x, y, z] = s.orientation_wxyz.map(f64::from);
+            let q = to_file * nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z));
+            let a = to_file * Vector3::from(s.free_acc_world.map(f64::from));
+            for v in [q.w, q.i, q.j, q.k] {
+                t.num(v, 9);
+            }
+            for v in s.gyro_sensor.map(f64::from).into_iter().chain(a.iter().copied()) {
+                t.num(v, 6);
+            }
+        }
+        t.end_row()?;
+    }
+    t.finish().map(drop)
+}
