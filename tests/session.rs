@@ -4,7 +4,7 @@
 mod common;
 
 use ergostream::session::format::{Annotation, Header, Record, SessionError, SessionReader, SessionWriter};
-use ergostream_proto::{HandLoad, ImuFrame, TruthFrame};
+use ergostream_proto::{AlertEvent, HandLoad, ImuFrame, TruthFrame};
 use rand::Rng;
 
 fn sample_records() -> Vec<Record> {
@@ -30,6 +30,22 @@ fn sample_records() -> Vec<Record> {
             };
             t.q[5] = rng.gen();
             out.push(Record::Truth(Box::new(t)));
+        }
+        if k == 30 || k == 45 {
+            out.push(Record::Alert(AlertEvent {
+                sequence: k,
+                start_ns: 1_000 + 30 * 10_000_000,
+                end_ns: if k == 45 { f.timestamp_ns } else { 0 },
+                subject_id: 3,
+                phase: if k == 30 { 1 } else { 2 },
+                quantity: 3,
+                severity: 1,
+                level: 3400.0,
+                peak: 3900.0,
+                impulse: 400.0,
+                duration_s: if k == 45 { 0.15 } else { 0.0 },
+                ..Default::default()
+            }));
         }
         if k == 20 {
             out.push(Record::HandLoad(HandLoad {
@@ -84,6 +100,32 @@ fn records_round_trip() {
     let (back, err) = read_all(&bytes);
     assert!(err.is_none(), "{err:?}");
     assert_eq!(back, records);
+}
+
+/// `inspect` lists what a session holds: frames, truth, load changes, alerts and
+/// annotations.
+#[test]
+fn inspect_lists_the_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("s.ergo");
+    std::fs::write(&file, write(&sample_records()).0).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ergostream"))
+        .args(["inspect", file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}");
+    for want in [
+        "60 IMU frames over 0.59 s, 6 truth frames, 2 alert events",
+        "gaps: 0 (0 frames)",
+        "load changes: 1",
+        "0.20 s  10.0 kg",
+        "alert     0.30 s  subject 3: warning L5/S1 compression above 3400 N",
+        "alert     0.45 s  subject 3: warning L5/S1 compression ended after 0.15 s",
+        "annotation     0.20 s  lift-off",
+    ] {
+        assert!(out.contains(want), "no `{want}` in\n{out}");
+    }
 }
 
 #[test]

@@ -27,7 +27,7 @@ pub struct Summary {
     pub dropouts: [u64; N_SENSORS],
     /// (sensor time ns, kg)
     pub load_changes: Vec<(u64, f64)>,
-    pub alerts: u64,
+    pub alerts: Vec<ergostream_proto::AlertEvent>,
     pub annotations: Vec<(u64, String)>,
     /// The reader's complaint about a damaged tail.
     pub damage: Option<String>,
@@ -61,7 +61,7 @@ pub fn summarize(path: &std::path::Path) -> Result<(super::format::Header, Summa
             }
             Ok(Record::Truth(_)) => s.truth_frames += 1,
             Ok(Record::HandLoad(h)) => s.load_changes.push((h.timestamp_ns, h.kg)),
-            Ok(Record::Alert(_)) => s.alerts += 1,
+            Ok(Record::Alert(a)) => s.alerts.push(a),
             Ok(Record::Annotation(a)) => s.annotations.push((a.timestamp_ns, a.text)),
         }
     }
@@ -82,7 +82,7 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         s.imu_frames,
         rel(s.last_ns),
         s.truth_frames,
-        s.alerts
+        s.alerts.len()
     );
     let lost: u64 = s.gaps.iter().map(|g| g.1).sum();
     println!("  gaps: {} ({lost} frames)", s.gaps.len());
@@ -107,6 +107,16 @@ pub fn run(args: &InspectArgs) -> Result<()> {
     println!("  load changes: {}", s.load_changes.len());
     for (t, kg) in s.load_changes.iter().take(20) {
         println!("    {:8.2} s  {kg:.1} kg", rel(*t));
+    }
+    for a in s.alerts.iter().take(20) {
+        println!(
+            "    alert {:8.2} s  {}",
+            rel(if a.phase == 1 { a.start_ns } else { a.end_ns }),
+            crate::service::describe_alert(a)
+        );
+    }
+    if s.alerts.len() > 20 {
+        println!("    ... {} more alert events", s.alerts.len() - 20);
     }
     for (t, text) in &s.annotations {
         println!("  annotation {:8.2} s  {text}", rel(*t));
