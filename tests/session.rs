@@ -44,7 +44,6 @@ fn sample_records() -> Vec<Record> {
                 peak: 3900.0,
                 impulse: 400.0,
                 duration_s: if k == 45 { 0.15 } else { 0.0 },
-                ..Default::default()
             }));
         }
         if k == 20 {
