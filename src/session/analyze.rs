@@ -527,130 +527,149 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let written = Instant::now();
     let rows = &a.rows;
     let q_names: Vec<String> = model.variable_frames.iter().map(|f| format!("q_{f}")).collect();
-    write_table(
-        &out.join("joints.csv"),
-        b',',
-        &format!("time_s,sequence,{}", q_names.join(",")),
-        rows.len(),
-        |t, i| {
-            let r = &rows[i];
-            t.num(secs(r.time_ns), 3).int(r.sequence);
-            r.q.iter().for_each(|v| _ = t.num(*v, 6));
-        },
-    )?;
     let out_names: Vec<&str> = model.outputs.iter().map(|o| o.name.as_str()).collect();
-    write_table(
-        &out.join("loads.csv"),
-        b',',
-        &format!(
-            "time_s,sequence,hand_load_kg,{},l5s1_compression_n",
-            out_names.join(",")
-        ),
-        rows.len(),
-        |t, i| {
-            let r = &rows[i];
-            t.num(secs(r.time_ns), 3).int(r.sequence).num(r.hand_load_kg, 2);
-            r.named.iter().for_each(|v| _ = t.num(*v, 3));
-            t.num(r.compression_n, 1);
-        },
-    )?;
-    write_table(
-        &out.join("alerts.csv"),
-        b',',
-        "phase,quantity,severity,level,start_s,end_s,peak,impulse",
-        a.alerts.len(),
-        |t, i| {
-            let e = &a.alerts[i];
-            t.text(if e.phase == Phase::Start { "start" } else { "end" })
-                .text(e.quantity.name())
-                .text(e.severity.name())
-                .num(e.level, 1)
-                .num(secs(e.start_ns), 3);
-            if e.phase == Phase::End {
-                t.num(secs(e.end_ns), 3);
-            } else {
-                t.text("");
-            }
-            t.num(e.peak, 1).num(e.impulse, 1);
-        },
-    )?;
-    // OpenSim storage files: joint angles (.mot, degrees) and named joint loads (.sto).
-    write_table(
-        &out.join("joints.mot"),
-        b'\t',
-        &format!(
-            "joints\nversion=1\nnRows={}\nnColumns={}\ninDegrees=yes\nendheader\ntime\t{}",
-            rows.len(),
-            q_names.len() + 1,
-            q_names.join("\t")
-        ),
-        rows.len(),
-        |t, i| {
-            let r = &rows[i];
-            t.num(secs(r.time_ns), 6);
-            r.q.iter().for_each(|v| _ = t.num(v.to_degrees(), 6));
-        },
-    )?;
-    write_table(
-        &out.join("loads.sto"),
-        b'\t',
-        &format!(
-            "loads\nversion=1\nnRows={}\nnColumns={}\ninDegrees=no\nendheader\ntime\t{}\tl5s1_compression_n",
-            rows.len(),
-            out_names.len() + 2,
-            out_names.join("\t")
-        ),
-        rows.len(),
-        |t, i| {
-            let r = &rows[i];
-            t.num(secs(r.time_ns), 6);
-            r.named.iter().for_each(|v| _ = t.num(*v, 6));
-            t.num(r.compression_n, 3);
-        },
-    )?;
-    write_table(
-        &out.join("lifts.csv"),
-        b',',
-        "lift,start_s,end_s,peak_extension_nm,peak_lateral_flexion_nm,peak_twist_nm,peak_compression_n",
-        a.lifts.len(),
-        |t, i| {
-            let l = &a.lifts[i];
-            t.int(i as u64 + 1)
-                .num(secs(l.start_ns), 3)
-                .num(secs(l.end_ns), 3)
-                .num(l.peaks[0], 1)
-                .num(l.peaks[1], 1)
-                .num(l.peaks[2], 1)
-                .num(l.peaks[3], 0);
-        },
-    )?;
-    if !args.no_plot {
-        let l5s1 = L5S1Outputs::find(&model)?;
-        let series = super::plot::Series {
-            time_s: rows.iter().map(|r| secs(r.time_ns)).collect(),
-            values: [
-                rows.iter().map(|r| r.named[l5s1.moments[0]]).collect(),
-                rows.iter().map(|r| r.named[l5s1.moments[1]]).collect(),
-                rows.iter().map(|r| r.named[l5s1.moments[2]]).collect(),
-                rows.iter().map(|r| r.compression_n).collect(),
-            ],
-        };
-        let name = args
-            .file
-            .file_name()
-            .map_or("session".into(), |n| n.to_string_lossy());
-        super::plot::l5s1_png(
-            &out.join("l5s1.png"),
+    // The tables and the plot are independent: written side by side.
+    std::thread::scope(|s| -> Result<()> {
+        let mut jobs = Vec::new();
+        jobs.push(s.spawn(|| {
+            write_table(
+                &out.join("joints.csv"),
+                b',',
+                &format!("time_s,sequence,{}", q_names.join(",")),
+                rows.len(),
+                |t, i| {
+                    let r = &rows[i];
+                    t.num(secs(r.time_ns), 3).int(r.sequence);
+                    r.q.iter().for_each(|v| _ = t.num(*v, 6));
+                },
+            )
+        }));
+        jobs.push(s.spawn(|| {
+            write_table(
+                &out.join("loads.csv"),
+                b',',
+                &format!(
+                    "time_s,sequence,hand_load_kg,{},l5s1_compression_n",
+                    out_names.join(",")
+                ),
+                rows.len(),
+                |t, i| {
+                    let r = &rows[i];
+                    t.num(secs(r.time_ns), 3).int(r.sequence).num(r.hand_load_kg, 2);
+                    r.named.iter().for_each(|v| _ = t.num(*v, 3));
+                    t.num(r.compression_n, 1);
+                },
+            )
+        }));
+        jobs.push(s.spawn(|| {
+            write_table(
+                &out.join("alerts.csv"),
+                b',',
+                "phase,quantity,severity,level,start_s,end_s,peak,impulse",
+                a.alerts.len(),
+                |t, i| {
+                    let e = &a.alerts[i];
+                    t.text(if e.phase == Phase::Start { "start" } else { "end" })
+                        .text(e.quantity.name())
+                        .text(e.severity.name())
+                        .num(e.level, 1)
+                        .num(secs(e.start_ns), 3);
+                    if e.phase == Phase::End {
+                        t.num(secs(e.end_ns), 3);
+                    } else {
+                        t.text("");
+                    }
+                    t.num(e.peak, 1).num(e.impulse, 1);
+                },
+            )
+        }));
+        // OpenSim storage files: joint angles (.mot, degrees) and named joint loads (.sto).
+        jobs.push(s.spawn(|| {
+            write_table(
+                &out.join("joints.mot"),
+                b'\t',
+                &format!(
+                    "joints\nversion=1\nnRows={}\nnColumns={}\ninDegrees=yes\nendheader\ntime\t{}",
+                    rows.len(),
+                    q_names.len() + 1,
+                    q_names.join("\t")
+                ),
+                rows.len(),
+                |t, i| {
+                    let r = &rows[i];
+                    t.num(secs(r.time_ns), 6);
+                    r.q.iter().for_each(|v| _ = t.num(v.to_degrees(), 6));
+                },
+            )
+        }));
+        jobs.push(s.spawn(|| write_table(
+            &out.join("loads.sto"),
+            b'\t',
             &format!(
-                "{name}: L5/S1 loads ({})",
-                if offline { "zero-phase" } else { "live filter" }
+                "loads\nversion=1\nnRows={}\nnColumns={}\ninDegrees=no\nendheader\ntime\t{}\tl5s1_compression_n",
+                rows.len(),
+                out_names.len() + 2,
+                out_names.join("\t")
             ),
-            &series,
-            &a.alerts,
-            t0,
-            &config.limits,
-        )?;
-    }
+            rows.len(),
+            |t, i| {
+                let r = &rows[i];
+                t.num(secs(r.time_ns), 6);
+                r.named.iter().for_each(|v| _ = t.num(*v, 6));
+                t.num(r.compression_n, 3);
+            },
+        )));
+        jobs.push(s.spawn(|| {
+            write_table(
+            &out.join("lifts.csv"),
+            b',',
+            "lift,start_s,end_s,peak_extension_nm,peak_lateral_flexion_nm,peak_twist_nm,peak_compression_n",
+            a.lifts.len(),
+            |t, i| {
+                let l = &a.lifts[i];
+                t.int(i as u64 + 1)
+                    .num(secs(l.start_ns), 3)
+                    .num(secs(l.end_ns), 3)
+                    .num(l.peaks[0], 1)
+                    .num(l.peaks[1], 1)
+                    .num(l.peaks[2], 1)
+                    .num(l.peaks[3], 0);
+            },
+        )
+        }));
+        if !args.no_plot {
+            jobs.push(s.spawn(|| -> Result<()> {
+                let l5s1 = L5S1Outputs::find(&model)?;
+                let series = super::plot::Series {
+                    time_s: rows.iter().map(|r| secs(r.time_ns)).collect(),
+                    values: [
+                        rows.iter().map(|r| r.named[l5s1.moments[0]]).collect(),
+                        rows.iter().map(|r| r.named[l5s1.moments[1]]).collect(),
+                        rows.iter().map(|r| r.named[l5s1.moments[2]]).collect(),
+                        rows.iter().map(|r| r.compression_n).collect(),
+                    ],
+                };
+                let name = args
+                    .file
+                    .file_name()
+                    .map_or("session".into(), |n| n.to_string_lossy());
+                super::plot::l5s1_png(
+                    &out.join("l5s1.png"),
+                    &format!(
+                        "{name}: L5/S1 loads ({})",
+                        if offline { "zero-phase" } else { "live filter" }
+                    ),
+                    &series,
+                    &a.alerts,
+                    t0,
+                    &config.limits,
+                )?;
+                Ok(())
+            }));
+        }
+        jobs.into_iter()
+            .try_for_each(|j| j.join().expect("writer thread panicked"))
+    })?;
     let written = written.elapsed().as_secs_f64();
     println!(
         "{}: {} frames ({} skipped), {} filtering, {:.0} frames/s through the pipeline",
