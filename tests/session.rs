@@ -335,7 +335,18 @@ mod offline {
             &p("s.sto"),
         ]);
         assert!(ok, "{err}");
-        for table in ["s.csv", "s.sto"] {
+        // The CSV without its angular-rate columns.
+        let text = std::fs::read_to_string(p("s.csv")).unwrap();
+        let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+        let keep: Vec<usize> = (0..rows[0].len())
+            .filter(|&k| !["_gx", "_gy", "_gz"].iter().any(|s| rows[0][k].ends_with(s)))
+            .collect();
+        let stripped: Vec<String> = rows
+            .iter()
+            .map(|r| keep.iter().map(|&k| r[k]).collect::<Vec<_>>().join(","))
+            .collect();
+        std::fs::write(p("no_rates.csv"), stripped.join("\n")).unwrap();
+        for table in ["s.csv", "s.sto", "no_rates.csv"] {
             let (ok, _, err) = ergostream(&["import", &p(table), "--out", &p(&format!("{table}.ergo"))]);
             assert!(ok, "{err}");
         }
@@ -368,6 +379,22 @@ mod offline {
                 "{mode}: {moved} rows"
             );
             if mode == "--offline" {
+                // Without the rate columns the rates are derived: the offline L5/S1
+                // loads (from differentiated filtered angles; the stance foot taken as
+                // not turning) stay within 1 N m and 20 N.
+                let (no_rate_loads, _) = analyse(&p("no_rates.csv.ergo"), "no_rates");
+                assert_eq!(no_rate_loads.len(), loads.len());
+                for (a, b) in loads.iter().zip(&no_rate_loads) {
+                    let last = a.len() - 1;
+                    for (k, tol) in [(3, 1.0), (4, 1.0), (5, 1.0), (last, 20.0)] {
+                        let (x, y) = (a[k], b[k]);
+                        assert!(
+                            (x - y).abs() <= tol,
+                            "no rates, column {k}, t={}: {x} vs {y}",
+                            a[0]
+                        );
+                    }
+                }
                 let (_, sto_joints) = analyse(&p("s.sto.ergo"), "sto");
                 assert_eq!(sto_joints.len(), joints.len());
                 for (a, b) in joints.iter().zip(&sto_joints) {
@@ -460,7 +487,7 @@ mod opensense {
             let mut text = Vec::new();
             write_orientations(&original, 100.0, world, &mut text).unwrap();
             let text = String::from_utf8(text).unwrap();
-            let imported = read_orientations(&text, "t.sto", world, &[], 1).unwrap();
+            let imported = read_orientations(&text, "t.sto", world, &[], 1, None).unwrap();
             assert!(imported.ignored.is_empty() && imported.duplicate_rows == 0);
             assert_eq!(imported.rate_hz, 100.0);
             let back = imported.frames;
@@ -490,7 +517,7 @@ mod opensense {
     #[test]
     fn bad_tables_name_line_and_column() {
         let good = "DataRate=100\nendheader\ntime\tpelvis_imu\ttorso_imu\n0.00\t1,0,0,0\t1,0,0,0\n";
-        assert!(read_orientations(good, "t.sto", World::YUp, &[], 1).is_ok());
+        assert!(read_orientations(good, "t.sto", World::YUp, &[], 1, None).is_ok());
         let cases = [
             (
                 "time\tpelvis_imu\n0.00\t1,0,0,0\n",
@@ -520,9 +547,15 @@ mod opensense {
                 "endheader\nt\tpelvis_imu\n",
                 "t.sto:2: t: the first column must be `time`",
             ),
+            ("DataRate=50\nendheader\n", "t.sto:3: header: no column names after `endheader`"),
+            ("endheader\ntime\tknee\n0\t1,0,0,0\n", "t.sto:2: header: no column names one of our sensors"),
+            (
+                "\u{feff}DataRate=1000000\nendheader\ntime\tpelvis_imu\n0\t1,0,0,0\n0.01\t1,0,0,0\n",
+                "t.sto:3: time: the stated rate 1000000 Hz disagrees with the time column's 100 Hz (give --rate)",
+            ),
         ];
         for (text, want) in cases {
-            let e = read_orientations(text, "t.sto", World::YUp, &[], 1)
+            let e = read_orientations(text, "t.sto", World::YUp, &[], 1, None)
                 .unwrap_err()
                 .to_string();
             assert_eq!(e, want);
@@ -530,7 +563,7 @@ mod opensense {
         // A mapped column name, and an unknown one that is ignored and listed.
         let map = parse_map("back_sensor = t3  # our T3\n", "m.txt").unwrap();
         let text = "endheader\ntime\tback_sensor\twrist_x\n0.00\t1,0,0,0\t1,0,0,0\n";
-        let imported = read_orientations(text, "t.sto", World::ZUp, &map, 1).unwrap();
+        let imported = read_orientations(text, "t.sto", World::ZUp, &map, 1, Some(100.0)).unwrap();
         assert_eq!(imported.frames[0].valid_mask, 1 << SensorSite::T3 as u32);
         assert_eq!(imported.ignored, vec!["wrist_x".to_string()]);
         assert_eq!(
@@ -578,10 +611,12 @@ mod opensense {
             let text = String::from_utf8(text).unwrap();
             let imported = orientation_csv::read(&text, "t.csv", world, &[], 1, None).unwrap();
             assert!(imported.ignored.is_empty() && imported.duplicate_rows == 0);
-            assert_eq!(
-                (imported.rate_hz, imported.rates_mask, imported.free_acc_mask),
-                (100.0, 0xffff, 0xffff)
-            );
+            assert_eq!(imported.rate_hz, 100.0);
+            let flagged = ergostream_proto::status::GYRO_DERIVED | ergostream_proto::status::NO_FREE_ACC;
+            assert!(imported
+                .frames
+                .iter()
+                .all(|f| f.samples.iter().all(|s| s.status & flagged == 0)));
             let back = &imported.frames;
             assert_eq!(back.len(), original.len());
             let mut worst = [0.0f64; 3];
@@ -649,7 +684,7 @@ mod opensense {
             ),
             (
                 format!("# rate_hz=100\ntime_s,{q},waist_gx,waist_gy,waist_gz\n0,1,0,0,0,0,,0\n"),
-                "t.csv:3: waist_gy: needed: the sample's quaternion is given",
+                "t.csv:3: waist_gy: missing (give all three axes or none)",
             ),
             (
                 format!("# rate_hz=fast\ntime_s,{q}\n0,1,0,0,0\n"),
@@ -657,7 +692,7 @@ mod opensense {
             ),
             (
                 format!("time_s,{q},hand_load_kg\n0,1,0,0,0,-3\n0.01,1,0,0,0,0\n"),
-                "t.csv:2: hand_load_kg: -3 is not a mass in kg",
+                "t.csv:2: hand_load_kg: `-3` is not a hand load in kg (0-500)",
             ),
             (
                 format!("time_s,{q}\n0,1,0,0,0\n"),
@@ -676,6 +711,41 @@ mod opensense {
             let e = read(&text).unwrap_err().to_string();
             assert!(e.starts_with(want), "{e}\nwanted {want}");
         }
+        let more = [
+            (format!("# rate_hz=100\ntime_s,{q}\n0,1,0,,0\n"), "t.csv:3: waist_qw: a partly missing quaternion"),
+            (
+                format!("# rate_hz=50\ntime_s,{q}\n0,1,0,0,0\n0.01,1,0,0,0\n"),
+                "t.csv:2: time_s: the stated rate 50 Hz disagrees with the time column's 100 Hz (give --rate)",
+            ),
+            (format!("\u{feff}\n# x\n\ntime_s,{q}\n0,1,0,0,0\n-1,1,0,0,0\n"), "t.csv:6: time_s: -1 does not follow 0"),
+        ];
+        for (text, want) in more {
+            let e = read(&text).unwrap_err().to_string();
+            assert!(e.starts_with(want), "{e}\nwanted {want}");
+        }
+        // Epoch times count from the first row; 60 Hz in milliseconds is still 60 Hz;
+        // a rate triple left empty on one row is derived for that sample only.
+        let rows: String = (0..120)
+            .map(|k| {
+                format!(
+                    "{:.3},1,0,0,0,{}\n",
+                    1.7e9 + k as f64 / 60.0,
+                    if k == 7 { ",," } else { "0,0,0" }
+                )
+            })
+            .collect();
+        let t = read(&format!("time_s,{q},waist_gx,waist_gy,waist_gz\n{rows}")).unwrap();
+        assert_eq!((t.rate_hz, t.frames.len(), t.duplicate_rows), (60.0, 120, 0));
+        assert_eq!(t.frames[119].sequence, 119);
+        let derived: Vec<u64> = t
+            .frames
+            .iter()
+            .filter(|f| {
+                f.samples[SensorSite::Waist as usize].status & ergostream_proto::status::GYRO_DERIVED != 0
+            })
+            .map(|f| f.sequence)
+            .collect();
+        assert_eq!(derived, vec![7]);
         // A mapped prefix.
         let map = parse_map("back = t3\n", "m.txt").unwrap();
         let text = "time_s,back_qw,back_qx,back_qy,back_qz\n0,1,0,0,0\n";
@@ -701,6 +771,7 @@ mod opensense {
                 ..Default::default()
             };
             f.samples[0].orientation_wxyz = [r.w as f32, r.i as f32, r.j as f32, r.k as f32];
+            f.samples[0].status = ergostream_proto::status::GYRO_DERIVED;
             f
         };
         // Constant body rate w: R(t) = R0 exp(t [w]).
@@ -710,7 +781,7 @@ mod opensense {
             .filter(|k| *k != 50)
             .map(|k| frame(k, r0 * UnitQuaternion::from_scaled_axis(w * (k as f64 * dt))))
             .collect();
-        derive_rates(&mut fs, 100.0, 1);
+        derive_rates(&mut fs, 100.0);
         for f in &fs {
             let g = Vector3::from(f.samples[0].gyro_sensor.map(f64::from));
             assert!((g - w).norm() <= 2e-4, "seq {}: {g:?}", f.sequence);
@@ -727,7 +798,7 @@ mod opensense {
                 )
             })
             .collect();
-        derive_rates(&mut fs, 100.0, 1);
+        derive_rates(&mut fs, 100.0);
         let bound = dt * dt * a * big_w.powi(3) / 3.0 + 2e-4;
         for (k, f) in fs.iter().enumerate().skip(1).take(198) {
             let want = axis * a * big_w * (big_w * k as f64 * dt).cos();

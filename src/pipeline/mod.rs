@@ -9,7 +9,7 @@ pub mod filter;
 pub mod loads;
 pub mod monitor;
 
-use ergostream_proto::{flags, ImuFrame, SensorSite};
+use ergostream_proto::{flags, status, ImuFrame, SensorSite};
 use nalgebra::{Matrix3, Vector3};
 
 use crate::dynamics::{rnea, Data, RneaError, State, STANDARD_GRAVITY};
@@ -425,7 +425,15 @@ impl SubjectPipeline {
                     .map(f64::from),
             );
             let a = r0.transpose() * (free + Vector3::new(0.0, 0.0, STANDARD_GRAVITY));
-            let w = r0.transpose() * self.world_omega[0];
+            // A rate derived from orientations (imported tables) carries their noise over
+            // one period; the stance foot is then taken as not turning, as its unknown
+            // free acceleration is taken as zero.
+            let measured = frame.samples[SensorSite::RightFoot as usize].status & status::GYRO_DERIVED == 0;
+            let w = if measured {
+                r0.transpose() * self.world_omega[0]
+            } else {
+                Vector3::zeros()
+            };
             self.base_raw = [a.x, a.y, a.z, w.x, w.y, w.z];
         }
         if self.raw_only {

@@ -512,6 +512,13 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         ..PipelineConfig::default()
     };
     let mut a = analyze(&model, frames, &input.loads, config, offline)?;
+    if a.rows.is_empty() {
+        bail!(
+            "{}: no output: no still N-pose of {} s to calibrate from (a session must start with one)",
+            args.file.display(),
+            config.stillness.hold_s
+        );
+    }
     a.damage = input.damage.clone();
     a.truth_rmse = compare(&model, &a.rows, &input.truth)?;
     let out = args.out.clone().unwrap_or_else(|| {
@@ -572,7 +579,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
                     t.text(if e.phase == Phase::Start { "start" } else { "end" })
                         .text(e.quantity.name())
                         .text(e.severity.name())
-                        .num(e.level, 1)
+                        .num(e.level, 3)
                         .num(secs(e.start_ns), 3);
                     if e.phase == Phase::End {
                         t.num(secs(e.end_ns), 3);

@@ -60,6 +60,7 @@ impl TableError {
 /// Column-name overrides: lines `column = sensor` (sensor as `SensorSite::name`, e.g.
 /// `right_foot`); `#` starts a comment.
 pub fn parse_map(text: &str, file: &str) -> Result<Vec<(String, SensorSite)>, TableError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
@@ -117,9 +118,10 @@ pub(crate) fn columns_to_sites<'a>(
 
 /// An imported table: frames, the rate (Hz), the columns that name none of our
 /// sensors, rows dropped as duplicates of the previous frame (closer together than one
-/// period), and the sensors (bit per `SensorSite`) whose angular rates and free
-/// accelerations the table gave, and the hand-load changes it gave (sensor time ns,
-/// kg).
+/// period), and the hand-load changes it gave (sensor time ns, kg). Samples without
+/// angular rates or free accelerations in the table are marked
+/// [`status::GYRO_DERIVED`] (rates still to be derived: [`derive_rates`]) and
+/// [`status::NO_FREE_ACC`].
 #[derive(Debug, Clone)]
 pub struct Imported {
     pub frames: Vec<ImuFrame>,
@@ -127,75 +129,158 @@ pub struct Imported {
     pub rate_hz: f64,
     pub ignored: Vec<String>,
     pub duplicate_rows: usize,
-    pub rates_mask: u32,
-    pub free_acc_mask: u32,
 }
 
-/// A table time `t` (s) after the previous row's `last_t`.
-pub(crate) fn check_time(t: f64, last_t: f64) -> Result<(), String> {
-    if !t.is_finite() || t <= last_t || t < 0.0 {
-        return Err(format!("{t} does not follow {last_t}"));
+/// Rates `import` accepts, Hz.
+pub const RATE_RANGE_HZ: std::ops::RangeInclusive<f64> = 1.0..=10_000.0;
+
+/// Largest angular rate (rad/s) and free acceleration (m/s^2) a table may give; beyond
+/// them a value is taken as corrupt (sensors saturate near 35 rad/s and 160 m/s^2).
+pub const MAX_RATE_RAD_S: f64 = 100.0;
+pub const MAX_FREE_ACC_M_S2: f64 = 2000.0;
+
+/// Largest hand load a table may give, kg.
+pub const MAX_HAND_LOAD_KG: f64 = 500.0;
+
+/// The frame rate of a table from its time column (s): the mean of the steps within
+/// half a step of the median (so gaps do not count and rounded times average out),
+/// snapped to a whole Hz within 0.5 %.
+pub(crate) fn rate_from_times(times: &[f64]) -> Option<f64> {
+    let mut steps: Vec<f64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    if steps.is_empty() {
+        return None;
     }
-    if t > 1e6 {
-        return Err(format!("{t} s is beyond a session's length"));
-    }
-    Ok(())
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    let near: Vec<f64> = steps
+        .into_iter()
+        .filter(|d| (d - median).abs() <= 0.5 * median)
+        .collect();
+    let rate = near.len() as f64 / near.iter().sum::<f64>();
+    let whole = rate.round();
+    rate.is_finite().then(|| {
+        if (rate - whole).abs() <= 0.005 * rate {
+            whole
+        } else {
+            (rate * 100.0).round() / 100.0
+        }
+    })
 }
 
-/// Builds frames from table rows: times to sequence numbers and sensor times, and the
-/// checks every format shares.
+/// The rate to import at: `--rate` if given, else the table's stated rate, else the
+/// one its time column shows. A stated rate more than 5 % from the time column's is
+/// refused (give `--rate` to overrule it).
+pub(crate) fn choose_rate(option: Option<f64>, stated: Option<f64>, times: &[f64]) -> Result<f64, String> {
+    let shown = rate_from_times(times);
+    let rate = match (option, stated, shown) {
+        (Some(r), ..) => r,
+        (None, Some(r), Some(s)) if (r - s).abs() > 0.05 * s => {
+            return Err(format!(
+                "the stated rate {r} Hz disagrees with the time column's {s} Hz (give --rate)"
+            ))
+        }
+        (None, Some(r), _) => r,
+        (None, None, Some(s)) => s,
+        (None, None, None) => return Err("too few rows to tell the rate: give --rate".into()),
+    };
+    if !RATE_RANGE_HZ.contains(&rate) {
+        return Err(format!(
+            "rate {rate} Hz is outside {}-{} Hz",
+            RATE_RANGE_HZ.start(),
+            RATE_RANGE_HZ.end()
+        ));
+    }
+    Ok(rate)
+}
+
+/// Collects frames from table rows, then numbers them at the table's rate: times
+/// (relative to the first row) to sensor times and sequence numbers, and the checks
+/// every format shares.
 pub(crate) struct FrameSink {
-    rate_hz: f64,
     subject: u32,
-    last_t: f64,
-    pub frames: Vec<ImuFrame>,
-    pub duplicate_rows: usize,
+    rows: Vec<(f64, ImuFrame)>,
 }
+
+/// Longest session a table may hold, s.
+const MAX_DURATION_S: f64 = 1e6;
 
 impl FrameSink {
-    pub fn new(rate_hz: f64, subject: u32) -> Self {
+    pub fn new(subject: u32) -> Self {
         FrameSink {
-            rate_hz,
             subject,
-            last_t: f64::NEG_INFINITY,
-            frames: Vec::new(),
-            duplicate_rows: 0,
+            rows: Vec::new(),
         }
     }
 
-    /// An empty frame at table time `t` (s): sensor time `t` + 1 s, sequence `t` x rate,
-    /// so missing rows become gaps.
-    pub fn frame_at(&mut self, t: f64) -> Result<ImuFrame, String> {
-        check_time(t, self.last_t)?;
-        self.last_t = t;
+    /// An empty frame for table time `t` (s): sensor time 1 s + `t` - the first row's
+    /// time. Rows must come in increasing time.
+    pub fn frame_at(&self, t: f64) -> Result<ImuFrame, String> {
+        if !t.is_finite() {
+            return Err(format!("`{t}` is not a finite time"));
+        }
+        if let Some(&(last, _)) = self.rows.last() {
+            if t <= last {
+                return Err(format!("{t} does not follow {last}"));
+            }
+        }
+        let since = t - self.rows.first().map_or(t, |r| r.0);
+        if since > MAX_DURATION_S {
+            return Err(format!(
+                "{since:.0} s after the first row is beyond a session's length"
+            ));
+        }
         Ok(ImuFrame {
-            sequence: (t * self.rate_hz).round() as u64,
-            timestamp_ns: 1_000_000_000 + (t * 1e9).round() as u64,
+            timestamp_ns: 1_000_000_000 + (since * 1e9).round() as u64,
             subject_id: self.subject,
             ..Default::default()
         })
     }
 
-    /// Keeps `f` unless it falls in the same period as the previous frame.
-    pub fn push(&mut self, f: ImuFrame) {
-        if self.frames.last().is_some_and(|p| p.sequence == f.sequence) {
-            self.duplicate_rows += 1;
-        } else {
-            self.frames.push(f);
+    pub fn push(&mut self, t: f64, f: ImuFrame) {
+        self.rows.push((t, f));
+    }
+
+    /// The rows' table times, s.
+    pub fn times(&self) -> Vec<f64> {
+        self.rows.iter().map(|r| r.0).collect()
+    }
+
+    /// The frames numbered at `rate_hz` (sequence = time since the first row x rate, so
+    /// missing rows become gaps), and how many rows fell in the same period as the
+    /// previous frame and were dropped.
+    pub fn finish(self, rate_hz: f64) -> (Vec<ImuFrame>, usize) {
+        let first = self.rows.first().map_or(0.0, |r| r.0);
+        let mut frames: Vec<ImuFrame> = Vec::with_capacity(self.rows.len());
+        let mut dropped = 0;
+        for (t, mut f) in self.rows {
+            f.sequence = ((t - first) * rate_hz).round() as u64;
+            if frames.last().is_some_and(|p| p.sequence == f.sequence) {
+                dropped += 1;
+            } else {
+                frames.push(f);
+            }
         }
+        (frames, dropped)
     }
 }
 
-/// Sets `site`'s orientation in `f` from a table quaternion `wxyz` in `world`; `Ok(false)`
-/// when a component is NaN (a missing sample).
+/// Sets `site`'s orientation in `f` from a table quaternion `wxyz` in `world`, its rate
+/// and free acceleration marked as not given ([`Imported`]); `Ok(false)` when all four
+/// components are NaN (a missing sample).
 pub(crate) fn set_orientation(
     f: &mut ImuFrame,
     site: SensorSite,
     wxyz: [f64; 4],
     world: World,
 ) -> Result<bool, String> {
-    if wxyz.iter().any(|x| x.is_nan()) {
-        return Ok(false);
+    match wxyz.iter().filter(|x| x.is_nan()).count() {
+        0 => {}
+        4 => return Ok(false),
+        _ => return Err("a partly missing quaternion".into()),
     }
     let q = Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
     let norm = q.norm();
@@ -206,6 +291,7 @@ pub(crate) fn set_orientation(
     let i = site as usize;
     const { assert!(N_SENSORS <= 32) };
     f.samples[i].orientation_wxyz = [q.w as f32, q.i as f32, q.j as f32, q.k as f32];
+    f.samples[i].status |= status::GYRO_DERIVED | status::NO_FREE_ACC;
     f.valid_mask |= 1 << i;
     Ok(true)
 }
@@ -213,11 +299,11 @@ pub(crate) fn set_orientation(
 /// Fills each sensor's angular velocity (sensor frame, rad/s) from its orientations:
 /// the mean of the rotation vectors to the previous and the next sample over their
 /// time spans (second-order accurate; one-sided at the ends of a run of samples). A
-/// sample with neither neighbour keeps zero. Only the sensors of `sensors` (bit per
-/// `SensorSite`); marks their samples [`status::GYRO_DERIVED`].
-pub fn derive_rates(frames: &mut [ImuFrame], rate_hz: f64, sensors: u32) {
+/// sample with neither neighbour keeps zero. Only samples marked
+/// [`status::GYRO_DERIVED`].
+pub fn derive_rates(frames: &mut [ImuFrame], rate_hz: f64) {
     let max_gap = 1.5 / rate_hz;
-    for i in (0..N_SENSORS).filter(|i| sensors & (1 << i) != 0) {
+    for i in 0..N_SENSORS {
         let present = |f: &ImuFrame| f.valid_mask & (1 << i) != 0;
         let rot = |f: &ImuFrame| {
             let [w, x, y, z] = f.samples[i].orientation_wxyz.map(f64::from);
@@ -230,7 +316,7 @@ pub fn derive_rates(frames: &mut [ImuFrame], rate_hz: f64, sensors: u32) {
                 .then(|| (rot(a).inverse() * rot(b)).scaled_axis() / dt)
         };
         for k in 0..frames.len() {
-            if !present(&frames[k]) {
+            if !present(&frames[k]) || frames[k].samples[i].status & status::GYRO_DERIVED == 0 {
                 continue;
             }
             let before = k.checked_sub(1).and_then(|j| rate(&frames[j], &frames[k]));
@@ -240,9 +326,7 @@ pub fn derive_rates(frames: &mut [ImuFrame], rate_hz: f64, sensors: u32) {
                 (Some(a), None) | (None, Some(a)) => a,
                 (None, None) => Vector3::zeros(),
             };
-            let s = &mut frames[k].samples[i];
-            s.gyro_sensor = [w.x as f32, w.y as f32, w.z as f32];
-            s.status |= status::GYRO_DERIVED;
+            frames[k].samples[i].gyro_sensor = [w.x as f32, w.y as f32, w.z as f32];
         }
     }
 }
@@ -273,7 +357,7 @@ pub struct ImportArgs {
     /// Column-name map (`column = sensor` lines) for names other than the built-in ones.
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
-    /// Frame rate, Hz (CSV; default: from the median time step).
+    /// Frame rate, Hz (default: the table's stated rate, else its time column's).
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
     #[arg(long, default_value_t = 1)]
@@ -294,8 +378,12 @@ pub fn import(args: &ImportArgs) -> Result<()> {
         bail!("{name}: give --format (sto or csv): the extension does not say");
     };
     if let Some(r) = args.rate {
-        if !(r.is_finite() && r > 0.0) {
-            bail!("--rate: {r} is not a positive rate");
+        if !RATE_RANGE_HZ.contains(&r) {
+            bail!(
+                "--rate: {r} Hz is outside {}-{} Hz",
+                RATE_RANGE_HZ.start(),
+                RATE_RANGE_HZ.end()
+            );
         }
     }
     let text = std::fs::read_to_string(&args.file).with_context(|| format!("reading {name}"))?;
@@ -312,7 +400,7 @@ pub fn import(args: &ImportArgs) -> Result<()> {
     let imported = match format {
         Format::Sto => {
             let world = args.world.unwrap_or(World::YUp);
-            super::opensim::read_orientations(&text, &name, world, &map, args.subject)?
+            super::opensim::read_orientations(&text, &name, world, &map, args.subject, args.rate)?
         }
         Format::Csv => {
             let world = args.world.unwrap_or(World::ZUp);
@@ -324,8 +412,6 @@ pub fn import(args: &ImportArgs) -> Result<()> {
         rate_hz,
         ignored,
         duplicate_rows,
-        rates_mask,
-        free_acc_mask,
         hand_loads,
     } = imported;
     if !ignored.is_empty() {
@@ -337,42 +423,50 @@ pub fn import(args: &ImportArgs) -> Result<()> {
     if duplicate_rows > 0 {
         eprintln!("{name}: {duplicate_rows} rows less than a period after the previous one, dropped");
     }
-    let all = (1u32 << N_SENSORS) - 1;
-    derive_rates(&mut frames, rate_hz, all & !rates_mask);
-    for f in &mut frames {
-        for (i, s) in f.samples.iter_mut().enumerate() {
-            if f.valid_mask & !free_acc_mask & (1 << i) != 0 {
-                s.status |= status::NO_FREE_ACC;
-            }
+    derive_rates(&mut frames, rate_hz);
+    let (mut samples, mut derived, mut no_acc) = (0usize, 0usize, 0usize);
+    for f in &frames {
+        let present = f
+            .samples
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| f.valid_mask & (1 << i) != 0);
+        for (_, s) in present {
+            samples += 1;
+            derived += usize::from(s.status & status::GYRO_DERIVED != 0);
+            no_acc += usize::from(s.status & status::NO_FREE_ACC != 0);
         }
     }
-    let count = |mask: u32| (mask & all).count_ones();
     let out = args.out.display().to_string();
     let file = std::fs::File::create(&args.out).with_context(|| format!("creating {out}"))?;
     let mut w = SessionWriter::new(
         std::io::BufWriter::new(file),
         &Header::new(args.subject, "paper", &format!("import {name}"), rate_hz),
     )?;
+    let load = |&(timestamp_ns, kg): &(u64, f64)| {
+        Record::HandLoad(ergostream_proto::HandLoad {
+            timestamp_ns,
+            subject_id: args.subject,
+            kg,
+            ..Default::default()
+        })
+    };
     let mut loads = hand_loads.iter().peekable();
     for f in &frames {
-        while let Some((t, kg)) = loads.next_if(|l| l.0 <= f.timestamp_ns) {
-            w.write(&Record::HandLoad(ergostream_proto::HandLoad {
-                timestamp_ns: *t,
-                subject_id: args.subject,
-                kg: *kg,
-                ..Default::default()
-            }))?;
+        while let Some(l) = loads.next_if(|l| l.0 <= f.timestamp_ns) {
+            w.write(&load(l))?;
         }
         w.write(&Record::Imu(Box::new(*f)))?;
     }
+    // Changes on rows dropped after the last frame still end the session's load.
+    for l in loads {
+        w.write(&load(l))?;
+    }
     w.flush().with_context(|| format!("writing {out}"))?;
     eprintln!(
-        "{out}: {} frames at {rate_hz} Hz; angular rates from the table for {} sensors, \
-         derived from the orientations for the others; free accelerations from the table \
-         for {} sensors, zero for the others",
-        frames.len(),
-        count(rates_mask),
-        count(free_acc_mask)
+        "{out}: {} frames at {rate_hz} Hz; of {samples} samples, {derived} with angular rates \
+         derived from the orientations, {no_acc} without free acceleration (zero)",
+        frames.len()
     );
     Ok(())
 }

@@ -10,7 +10,7 @@ use std::io::Write;
 use ergostream_proto::{ImuFrame, SensorSite};
 use nalgebra::{Quaternion, UnitQuaternion};
 
-use super::interchange::{columns_to_sites, set_orientation, FrameSink};
+use super::interchange::{choose_rate, columns_to_sites, set_orientation, FrameSink};
 pub use super::interchange::{Imported, TableError, World};
 
 /// OpenSense column name of each of our sensors (chest has none in OpenSense; ours is
@@ -69,55 +69,63 @@ pub fn write_orientations(
 }
 
 /// Reads an OpenSense orientation `.sto` into IMU frames of `subject` (sensor time =
-/// the `time` column plus 1 s; sequence = time x `DataRate`, so missing rows are gaps;
-/// free acceleration and angular rates unknown: zero). Columns that name none of our sensors are ignored and listed.
+/// 1 s + the `time` column from its first row; sequence = that time x rate, so missing
+/// rows are gaps). The rate: [`choose_rate`] of `rate_hz`, `DataRate` and the time
+/// column. Angular rates are to be derived and free accelerations are unknown (see
+/// [`Imported`]). Columns that name none of our sensors are ignored and listed.
 pub fn read_orientations(
     text: &str,
     file: &str,
     world: World,
     map: &[(String, SensorSite)],
     subject: u32,
+    rate_hz: Option<f64>,
 ) -> Result<Imported, TableError> {
     let err = TableError::in_file(file);
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate();
-    let mut saw_end = false;
-    let mut rate_hz = 100.0;
+    let mut end_line = None;
+    let mut stated = None;
     for (i, l) in lines.by_ref() {
         if l.trim() == "endheader" {
-            saw_end = true;
+            end_line = Some(i + 1);
             break;
         }
         if let Some(v) = l.trim().strip_prefix("DataRate=") {
-            rate_hz = v
-                .trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|r| r.is_finite() && *r > 0.0)
-                .ok_or_else(|| err(i + 1, "DataRate", format!("`{v}` is not a positive rate")))?;
+            let r = v.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
+            stated = Some(r.ok_or_else(|| err(i + 1, "DataRate", format!("`{v}` is not a positive rate")))?);
         }
     }
-    if !saw_end {
+    let Some(end_line) = end_line else {
         return Err(err(1, "header", "no `endheader` line".into()));
-    }
+    };
     let (header_line, header) = lines
         .next()
-        .ok_or_else(|| err(0, "header", "no column names after `endheader`".into()))?;
+        .map(|(i, h)| (i + 1, h))
+        .ok_or_else(|| err(end_line + 1, "header", "no column names after `endheader`".into()))?;
     let columns: Vec<&str> = header.split('\t').map(str::trim).collect();
     if columns.first() != Some(&"time") {
         return Err(err(
-            header_line + 1,
+            header_line,
             columns.first().unwrap_or(&""),
             "the first column must be `time`".into(),
         ));
     }
     let (sites, ignored) = columns_to_sites(&columns[1..], map).map_err(|(c, site)| {
         err(
-            header_line + 1,
+            header_line,
             c,
             format!("a second column for sensor {}", site.name()),
         )
     })?;
-    let mut sink = FrameSink::new(rate_hz, subject);
+    if sites.iter().all(Option::is_none) {
+        return Err(err(
+            header_line,
+            "header",
+            "no column names one of our sensors".into(),
+        ));
+    }
+    let mut sink = FrameSink::new(subject);
     for (i, l) in lines {
         let line = i + 1;
         if l.trim().is_empty() {
@@ -150,15 +158,15 @@ pub fn read_orientations(
                 .map_err(|_| err(line, column, format!("`{cell}` has {} numbers, not 4", v.len())))?;
             set_orientation(&mut f, site, wxyz, world).map_err(|m| err(line, column, m))?;
         }
-        sink.push(f);
+        sink.push(t, f);
     }
+    let rate_hz = choose_rate(rate_hz, stated, &sink.times()).map_err(|m| err(header_line, "time", m))?;
+    let (frames, duplicate_rows) = sink.finish(rate_hz);
     Ok(Imported {
-        frames: sink.frames,
+        frames,
         rate_hz,
         ignored,
-        duplicate_rows: sink.duplicate_rows,
-        rates_mask: 0,
-        free_acc_mask: 0,
+        duplicate_rows,
         hand_loads: Vec::new(),
     })
 }

@@ -1,15 +1,17 @@
 //! Orientation CSV: the table layout `import` reads from other systems and `export
 //! --csv` writes.
 //!
-//! Comma-separated, one header row, `#` lines are comments; a leading comment
-//! `# rate_hz=R` gives the frame rate (else `--rate`, else 1 / the median time step,
-//! snapped to a whole Hz within 0.2 %). Columns, in any order:
-//! - `time_s` (or `time`): seconds, increasing;
+//! Comma-separated, one header row, `#` lines are comments; a comment `# rate_hz=R`
+//! before the header states the frame rate (`--rate` overrules it; without either,
+//! the time column gives it). Columns, in any order:
+//! - `time_s` (or `time`): seconds, increasing (counted from the first row, so epoch
+//!   times work);
 //! - per sensor, `<sensor>_qw`, `_qx`, `_qy`, `_qz`: the unit quaternion rotating
 //!   sensor coordinates into the world frame (all four required);
-//! - optionally `<sensor>_gx`, `_gy`, `_gz`: angular velocity, sensor frame, rad/s;
+//! - optionally `<sensor>_gx`, `_gy`, `_gz`: angular velocity, sensor frame, rad/s
+//!   (three empty cells: not given for that sample, derived at import);
 //! - optionally `<sensor>_ax`, `_ay`, `_az`: free acceleration (gravity removed),
-//!   world frame, m/s^2;
+//!   world frame, m/s^2 (three empty cells: not given, zero);
 //! - optionally `hand_load_kg`: the mass held in both hands from this row on, kg
 //!   (an empty cell keeps the previous value).
 //!
@@ -17,10 +19,13 @@
 //! OpenSense name (`calcn_r_imu`) or a name from the map file. An empty or `nan` cell
 //! in a quaternion marks the sample missing. Other columns are ignored and listed.
 
-use ergostream_proto::{ImuFrame, SensorSite, N_SENSORS};
+use ergostream_proto::{status, ImuFrame, SensorSite, N_SENSORS};
 use nalgebra::Vector3;
 
-use super::interchange::{check_time, set_orientation, site_named, FrameSink, Imported, TableError, World};
+use super::interchange::{
+    choose_rate, set_orientation, site_named, FrameSink, Imported, TableError, World, MAX_FREE_ACC_M_S2,
+    MAX_HAND_LOAD_KG, MAX_RATE_RAD_S,
+};
 use super::table::TableWriter;
 
 /// Column suffixes: quaternion, angular velocity, free acceleration.
@@ -46,8 +51,8 @@ struct Found {
 }
 
 /// Reads an orientation CSV into IMU frames of `subject` (sensor time = `time_s` plus
-/// 1 s; sequence = time x rate). The rate is `rate_hz`, else the `# rate_hz=` comment,
-/// else from the median time step.
+/// 1 s; sequence = time x rate). The rate: [`choose_rate`] of `rate_hz`, the
+/// `# rate_hz=` comment and the time column.
 pub fn read(
     text: &str,
     file: &str,
@@ -57,6 +62,7 @@ pub fn read(
     rate_hz: Option<f64>,
 ) -> Result<Imported, TableError> {
     let err = TableError::in_file(file);
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut reader = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
         .trim(csv::Trim::All)
@@ -71,9 +77,11 @@ pub fn read(
             )
         })?
         .clone();
+    // Comment lines start with `#`; blank lines are skipped.
+    let comment = |l: &str| l.starts_with('#');
     let header_line = 1 + text
         .lines()
-        .position(|l| !l.trim_start().starts_with('#'))
+        .position(|l| !comment(l) && !l.trim().is_empty())
         .unwrap_or(0);
     let columns: Vec<&str> = header.iter().collect();
     let time = columns
@@ -174,7 +182,29 @@ pub fn read(
         ));
     }
 
-    let mut rows = Vec::new();
+    let mut stated = None;
+    for (i, l) in text
+        .lines()
+        .enumerate()
+        .take(header_line - 1)
+        .filter(|(_, l)| comment(l))
+    {
+        if let Some(v) = l.trim_start_matches('#').trim().strip_prefix("rate_hz=") {
+            let r = v.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
+            stated = Some(r.ok_or_else(|| err(i + 1, "rate_hz", format!("`{v}` is not a positive rate")))?);
+        }
+    }
+    let number = |r: &csv::StringRecord, k: usize, line: usize| -> Result<f64, TableError> {
+        let cell = &r[k];
+        if cell.is_empty() {
+            return Ok(f64::NAN);
+        }
+        cell.parse()
+            .map_err(|_| err(line, columns[k], format!("`{cell}` is not a number")))
+    };
+    let from_file = world.file_from_ours().inverse();
+    let mut sink = FrameSink::new(subject);
+    let mut hand_loads: Vec<(u64, f64)> = Vec::new();
     for r in reader.records() {
         let r = r.map_err(|e| {
             let line = e.position().map_or(0, |p| p.line() as usize);
@@ -189,57 +219,16 @@ pub fn read(
         let t: f64 = r[time]
             .parse()
             .map_err(|_| err(line, columns[time], format!("`{}` is not a number", &r[time])))?;
-        check_time(
-            t,
-            rows.last().map_or(f64::NEG_INFINITY, |r: &(usize, f64, _)| r.1),
-        )
-        .map_err(|m| err(line, columns[time], m))?;
-        rows.push((line, t, r));
-    }
-    let mut stated = None;
-    for (i, l) in text
-        .lines()
-        .enumerate()
-        .take_while(|(_, l)| l.trim_start().starts_with('#'))
-    {
-        if let Some(v) = l
-            .trim_start()
-            .trim_start_matches('#')
-            .trim()
-            .strip_prefix("rate_hz=")
-        {
-            let r = v.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
-            stated = Some(r.ok_or_else(|| err(i + 1, "rate_hz", format!("`{v}` is not a positive rate")))?);
-        }
-    }
-    let rate_hz = match rate_hz.or(stated) {
-        Some(r) => r,
-        None => median_rate(rows.iter().map(|r| r.1)).ok_or_else(|| {
-            err(
-                header_line,
-                columns[time],
-                "too few rows to tell the rate: give --rate".into(),
-            )
-        })?,
-    };
-    let number = |r: &csv::StringRecord, k: usize, line: usize| -> Result<f64, TableError> {
-        let cell = &r[k];
-        if cell.is_empty() {
-            return Ok(f64::NAN);
-        }
-        cell.parse()
-            .map_err(|_| err(line, columns[k], format!("`{cell}` is not a number")))
-    };
-    let from_file = world.file_from_ours().inverse();
-    let mut sink = FrameSink::new(rate_hz, subject);
-    let mut hand_loads: Vec<(u64, f64)> = Vec::new();
-    for (line, t, r) in rows {
         let mut f = sink.frame_at(t).map_err(|m| err(line, columns[time], m))?;
         if let Some(k) = load {
             let kg = number(&r, k, line)?;
             if !kg.is_nan() {
-                if !(kg.is_finite() && kg >= 0.0) {
-                    return Err(err(line, columns[k], format!("{kg} is not a mass in kg")));
+                if !(0.0..=MAX_HAND_LOAD_KG).contains(&kg) {
+                    return Err(err(
+                        line,
+                        columns[k],
+                        format!("`{}` is not a hand load in kg (0-{MAX_HAND_LOAD_KG})", &r[k]),
+                    ));
                 }
                 if hand_loads.last().is_none_or(|l| l.1 != kg) {
                     hand_loads.push((f.timestamp_ns, kg));
@@ -254,68 +243,55 @@ pub fn read(
             if !set_orientation(&mut f, s.site, wxyz, world).map_err(|m| err(line, columns[s.q[0]], m))? {
                 continue;
             }
-            let vector = |cols: [usize; 3]| -> Result<Vector3<f64>, TableError> {
+            // A vector of three cells: all empty = not given for this sample.
+            let vector = |cols: [usize; 3], max: f64| -> Result<Option<Vector3<f64>>, TableError> {
                 let mut v = Vector3::zeros();
                 for (x, k) in v.iter_mut().zip(cols) {
                     *x = number(&r, k, line)?;
-                    if !x.is_finite() {
+                }
+                if v.iter().all(|x| x.is_nan()) {
+                    return Ok(None);
+                }
+                for (x, k) in v.iter().zip(cols) {
+                    if x.is_nan() {
                         return Err(err(
                             line,
                             columns[k],
-                            "needed: the sample's quaternion is given".into(),
+                            "missing (give all three axes or none)".into(),
                         ));
                     }
+                    if x.abs() > max {
+                        return Err(err(line, columns[k], format!("`{}` is beyond ±{max}", &r[k])));
+                    }
                 }
-                Ok(v)
+                Ok(Some(v))
             };
             let sample = &mut f.samples[s.site as usize];
-            if let Some(cols) = s.rate {
-                sample.gyro_sensor = vector(cols)?.map(|x| x as f32).into();
+            if let Some(v) = s.rate.map(|c| vector(c, MAX_RATE_RAD_S)).transpose()?.flatten() {
+                sample.gyro_sensor = v.map(|x| x as f32).into();
+                sample.status &= !status::GYRO_DERIVED;
             }
-            if let Some(cols) = s.free_acc {
-                sample.free_acc_world = (from_file * vector(cols)?).map(|x| x as f32).into();
+            if let Some(v) = s
+                .free_acc
+                .map(|c| vector(c, MAX_FREE_ACC_M_S2))
+                .transpose()?
+                .flatten()
+            {
+                sample.free_acc_world = (from_file * v).map(|x| x as f32).into();
+                sample.status &= !status::NO_FREE_ACC;
             }
         }
-        sink.push(f);
+        sink.push(t, f);
     }
-    let mask = |has: fn(&SensorColumns) -> bool| {
-        sensors
-            .iter()
-            .filter(|s| has(s))
-            .fold(0u32, |m, s| m | 1 << s.site as u32)
-    };
+    let rate_hz =
+        choose_rate(rate_hz, stated, &sink.times()).map_err(|m| err(header_line, columns[time], m))?;
+    let (frames, duplicate_rows) = sink.finish(rate_hz);
     Ok(Imported {
-        frames: sink.frames,
+        frames,
         rate_hz,
         ignored,
-        duplicate_rows: sink.duplicate_rows,
-        rates_mask: mask(|s| s.rate.is_some()),
-        free_acc_mask: mask(|s| s.free_acc.is_some()),
+        duplicate_rows,
         hand_loads,
-    })
-}
-
-/// 1 / the median positive time step: the nearest whole Hz if within 0.2 %, else to
-/// 0.01 Hz.
-fn median_rate(times: impl Iterator<Item = f64>) -> Option<f64> {
-    let times: Vec<f64> = times.collect();
-    let mut steps: Vec<f64> = times
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d > 0.0)
-        .collect();
-    if steps.is_empty() {
-        return None;
-    }
-    steps.sort_by(f64::total_cmp);
-    let rate = 1.0 / steps[steps.len() / 2];
-    let whole = rate.round();
-    rate.is_finite().then(|| {
-        if (rate - whole).abs() <= 0.002 * rate {
-            whole
-        } else {
-            (rate * 100.0).round() / 100.0
-        }
     })
 }
 
@@ -356,9 +332,22 @@ pub fn write(
             for v in [q.w, q.i, q.j, q.k] {
                 t.num(v, 9);
             }
-            for v in s.gyro_sensor.map(f64::from).into_iter().chain(a.iter().copied()) {
-                t.num(v, 6);
-            }
+            // Rates derived and accelerations unknown at import are not written as data.
+            let write = |t: &mut TableWriter<_>, v: [f64; 3], given: bool| {
+                for x in v {
+                    if given {
+                        t.num(x, 6);
+                    } else {
+                        t.text("");
+                    }
+                }
+            };
+            write(
+                &mut t,
+                s.gyro_sensor.map(f64::from),
+                s.status & status::GYRO_DERIVED == 0,
+            );
+            write(&mut t, a.into(), s.status & status::NO_FREE_ACC == 0);
         }
         t.end_row()?;
     }

@@ -38,6 +38,9 @@ const CRITICAL_LINE: RGBColor = RGBColor(200, 0, 0);
 
 const FONT: &str = "sans-serif";
 
+/// Largest |value| an axis reaches (N m, N).
+const PLOT_LIMIT: f64 = 1e9;
+
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
@@ -49,11 +52,17 @@ fn register_font() {
 }
 
 /// At most `2 columns` points that keep each column's smallest and largest value, in
-/// time order.
+/// time order; non-finite values are left out.
 pub fn envelope(t: &[f64], v: &[f64], columns: usize) -> Vec<(f64, f64)> {
-    let n = t.len().min(v.len());
+    let (t, v): (Vec<f64>, Vec<f64>) = t
+        .iter()
+        .zip(v)
+        .filter(|(t, v)| t.is_finite() && v.is_finite())
+        .map(|(t, v)| (*t, *v))
+        .unzip();
+    let n = t.len();
     if n <= 2 * columns || columns == 0 {
-        return t.iter().copied().zip(v.iter().copied()).take(n).collect();
+        return t.into_iter().zip(v).collect();
     }
     let per = n.div_ceil(columns);
     let mut out = Vec::with_capacity(2 * columns);
@@ -102,14 +111,18 @@ pub fn l5s1_png(
         let v = &series.values[k];
         let levels = limits.levels(*q);
         let two_sided = matches!(q, Quantity::LateralFlexion | Quantity::Twist);
-        let mut lo = v.iter().copied().fold(0.0f64, f64::min);
-        let mut hi = v.iter().copied().fold(0.0f64, f64::max);
+        let finite = v.iter().copied().filter(|x| x.is_finite());
+        let mut lo = finite.clone().fold(0.0f64, f64::min);
+        let mut hi = finite.fold(0.0f64, f64::max);
         for l in [levels.warning, levels.critical].into_iter().flatten() {
             hi = hi.max(l);
             if two_sided {
                 lo = lo.min(-l);
             }
         }
+        // Absurd values (a corrupt input) are clipped rather than stretching the axis
+        // beyond what the tick search can handle.
+        let (lo, hi) = (lo.max(-PLOT_LIMIT), hi.min(PLOT_LIMIT));
         let pad = ((hi - lo) * 0.05).max(1.0);
         let (lo, hi) = (lo - pad, hi + pad);
         let name = match q {
@@ -200,7 +213,35 @@ pub fn l5s1_png(
 
 #[cfg(test)]
 mod tests {
-    use super::envelope;
+    use super::*;
+
+    /// Corrupt values (infinite, NaN, absurdly large) are drawn clipped, not looped on.
+    #[test]
+    fn corrupt_values_still_plot() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.png");
+        let t: Vec<f64> = (0..300).map(|k| k as f64 * 0.01).collect();
+        let bad = |k: usize| match k % 50 {
+            7 => f64::INFINITY,
+            8 => f64::NEG_INFINITY,
+            9 => f64::NAN,
+            10 => f64::MAX,
+            _ => k as f64,
+        };
+        let series = Series {
+            values: std::array::from_fn(|_| (0..300).map(bad).collect()),
+            time_s: t,
+        };
+        let (tx, rx) = std::sync::mpsc::channel();
+        let p = path.clone();
+        std::thread::spawn(move || {
+            tx.send(l5s1_png(&p, "corrupt", &series, &[], 0, &Limits::default()).is_ok())
+                .ok()
+        });
+        let done = rx.recv_timeout(std::time::Duration::from_secs(60));
+        assert_eq!(done, Ok(true), "the plot did not finish");
+        assert!(std::fs::metadata(&path).unwrap().len() > 1000);
+    }
 
     #[test]
     fn the_envelope_keeps_every_columns_extremes_in_time_order() {
@@ -217,5 +258,10 @@ mod tests {
         assert_eq!(max, v.iter().copied().fold(f64::MIN, f64::max));
         assert_eq!(min, v.iter().copied().fold(f64::MAX, f64::min));
         assert_eq!(envelope(&t[..50], &v[..50], 100).len(), 50);
+        let holes = [0.0, f64::INFINITY, f64::NAN, 1.0];
+        assert_eq!(
+            envelope(&[0.0, 1.0, 2.0, 3.0], &holes, 100),
+            vec![(0.0, 0.0), (3.0, 1.0)]
+        );
     }
 }
