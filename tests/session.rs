@@ -337,16 +337,33 @@ mod offline {
         assert!(ok, "{err}");
         // The CSV without its angular-rate columns.
         let text = std::fs::read_to_string(p("s.csv")).unwrap();
-        let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+        let (comments, cells): (Vec<&str>, Vec<&str>) = text.lines().partition(|l| l.starts_with('#'));
+        let rows: Vec<Vec<&str>> = cells.iter().map(|l| l.split(',').collect()).collect();
         let keep: Vec<usize> = (0..rows[0].len())
             .filter(|&k| !["_gx", "_gy", "_gz"].iter().any(|s| rows[0][k].ends_with(s)))
             .collect();
-        let stripped: Vec<String> = rows
+        let stripped: Vec<String> = comments
             .iter()
-            .map(|r| keep.iter().map(|&k| r[k]).collect::<Vec<_>>().join(","))
+            .map(|c| c.to_string())
+            .chain(
+                rows.iter()
+                    .map(|r| keep.iter().map(|&k| r[k]).collect::<Vec<_>>().join(",")),
+            )
             .collect();
         std::fs::write(p("no_rates.csv"), stripped.join("\n")).unwrap();
-        for table in ["s.csv", "s.sto", "no_rates.csv"] {
+        // The CSV without the right-foot (base) sensor in the first frames after the
+        // N-pose window.
+        let blanked: Vec<String> = comments
+            .iter()
+            .map(|c| c.to_string())
+            .chain(rows.iter().enumerate().map(|(k, r)| {
+                let foot = |j: usize| (100..=102).contains(&k) && rows[0][j].starts_with("right_foot_");
+                let cells: Vec<&str> = (0..r.len()).map(|j| if foot(j) { "" } else { r[j] }).collect();
+                cells.join(",")
+            }))
+            .collect();
+        std::fs::write(p("no_foot.csv"), blanked.join("\n")).unwrap();
+        for table in ["s.csv", "s.sto", "no_rates.csv", "no_foot.csv"] {
             let (ok, _, err) = ergostream(&["import", &p(table), "--out", &p(&format!("{table}.ergo"))]);
             assert!(ok, "{err}");
         }
@@ -391,6 +408,20 @@ mod offline {
                         assert!(
                             (x - y).abs() <= tol,
                             "no rates, column {k}, t={}: {x} vs {y}",
+                            a[0]
+                        );
+                    }
+                }
+                // A base sensor missing in the first analysed frames: the segments hold
+                // their N-pose until seen (within 5 N m and 100 N, not hundreds).
+                let (no_foot_loads, _) = analyse(&p("no_foot.csv.ergo"), "no_foot");
+                for (a, b) in loads.iter().zip(&no_foot_loads) {
+                    let last = a.len() - 1;
+                    for (k, tol) in [(3, 5.0), (4, 5.0), (5, 5.0), (last, 100.0)] {
+                        let (x, y) = (a[k], b[k]);
+                        assert!(
+                            (x - y).abs() <= tol,
+                            "no foot, column {k}, t={}: {x} vs {y}",
                             a[0]
                         );
                     }
@@ -547,11 +578,17 @@ mod opensense {
                 "endheader\nt\tpelvis_imu\n",
                 "t.sto:2: t: the first column must be `time`",
             ),
-            ("DataRate=50\nendheader\n", "t.sto:3: header: no column names after `endheader`"),
-            ("endheader\ntime\tknee\n0\t1,0,0,0\n", "t.sto:2: header: no column names one of our sensors"),
+            (
+                "DataRate=50\nendheader\n",
+                "t.sto:3: header: no column names after `endheader`",
+            ),
+            (
+                "endheader\ntime\tknee\n0\t1,0,0,0\n",
+                "t.sto:2: header: no column names one of our sensors",
+            ),
             (
                 "\u{feff}DataRate=1000000\nendheader\ntime\tpelvis_imu\n0\t1,0,0,0\n0.01\t1,0,0,0\n",
-                "t.sto:3: time: the stated rate 1000000 Hz disagrees with the time column's 100 Hz (give --rate)",
+                "t.sto:3: time: the stated rate 1000000 Hz disagrees with the time column's 100 Hz",
             ),
         ];
         for (text, want) in cases {
@@ -609,7 +646,7 @@ mod opensense {
             let mut text = Vec::new();
             orientation_csv::write(&original, &loads, 100.0, world, &mut text).unwrap();
             let text = String::from_utf8(text).unwrap();
-            let imported = orientation_csv::read(&text, "t.csv", world, &[], 1, None).unwrap();
+            let imported = orientation_csv::read(&text, "t.csv", None, &[], 1, None).unwrap();
             assert!(imported.ignored.is_empty() && imported.duplicate_rows == 0);
             assert_eq!(imported.rate_hz, 100.0);
             let flagged = ergostream_proto::status::GYRO_DERIVED | ergostream_proto::status::NO_FREE_ACC;
@@ -645,7 +682,7 @@ mod opensense {
 
     #[test]
     fn bad_csv_tables_name_line_and_column() {
-        let read = |text: &str| orientation_csv::read(text, "t.csv", World::ZUp, &[], 1, None);
+        let read = |text: &str| orientation_csv::read(text, "t.csv", Some(World::ZUp), &[], 1, None);
         let q = "waist_qw,waist_qx,waist_qy,waist_qz";
         let good =
             format!("# from another system\ntime_s,{q},extra\n0.00,1,0,0,0,x\n0.01,,,,,x\n0.02,1,0,0,0,x\n");
@@ -712,12 +749,18 @@ mod opensense {
             assert!(e.starts_with(want), "{e}\nwanted {want}");
         }
         let more = [
-            (format!("# rate_hz=100\ntime_s,{q}\n0,1,0,,0\n"), "t.csv:3: waist_qw: a partly missing quaternion"),
+            (
+                format!("# rate_hz=100\ntime_s,{q}\n0,1,0,,0\n"),
+                "t.csv:3: waist_qw: a partly missing quaternion",
+            ),
             (
                 format!("# rate_hz=50\ntime_s,{q}\n0,1,0,0,0\n0.01,1,0,0,0\n"),
-                "t.csv:2: time_s: the stated rate 50 Hz disagrees with the time column's 100 Hz (give --rate)",
+                "t.csv:2: time_s: the stated rate 50 Hz disagrees with the time column's 100 Hz",
             ),
-            (format!("\u{feff}\n# x\n\ntime_s,{q}\n0,1,0,0,0\n-1,1,0,0,0\n"), "t.csv:6: time_s: -1 does not follow 0"),
+            (
+                format!("\u{feff}\n# x\n\ntime_s,{q}\n0,1,0,0,0\n-1,1,0,0,0\n"),
+                "t.csv:6: time_s: -1 does not follow 0",
+            ),
         ];
         for (text, want) in more {
             let e = read(&text).unwrap_err().to_string();
@@ -746,10 +789,26 @@ mod opensense {
             .map(|f| f.sequence)
             .collect();
         assert_eq!(derived, vec![7]);
+        // Clock jitter of ±3 ms at 100 Hz, with a stated rate 3 % off or none: no row
+        // dropped, no gap invented; a real gap of 2 periods stays.
+        let rows: String = (0..300)
+            .filter(|k| *k != 150)
+            .map(|k| format!("{:.4},1,0,0,0\n", k as f64 * 0.01 + [0.003, -0.003, 0.0][k % 3]))
+            .collect();
+        for stated in ["# rate_hz=97\n", ""] {
+            let t = read(&format!("{stated}time_s,{q}\n{rows}")).unwrap();
+            assert_eq!((t.frames.len(), t.duplicate_rows), (299, 0));
+            let steps: Vec<u64> = t
+                .frames
+                .windows(2)
+                .map(|w| w[1].sequence - w[0].sequence)
+                .collect();
+            assert_eq!(steps.iter().filter(|s| **s != 1).collect::<Vec<_>>(), vec![&2]);
+        }
         // A mapped prefix.
         let map = parse_map("back = t3\n", "m.txt").unwrap();
         let text = "time_s,back_qw,back_qx,back_qy,back_qz\n0,1,0,0,0\n";
-        let one = orientation_csv::read(text, "t.csv", World::ZUp, &map, 1, Some(60.0)).unwrap();
+        let one = orientation_csv::read(text, "t.csv", Some(World::ZUp), &map, 1, Some(60.0)).unwrap();
         assert_eq!(
             (one.frames[0].valid_mask, one.rate_hz),
             (1 << SensorSite::T3 as u32, 60.0)

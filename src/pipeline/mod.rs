@@ -12,8 +12,8 @@ pub mod monitor;
 use ergostream_proto::{flags, status, ImuFrame, SensorSite};
 use nalgebra::{Matrix3, Vector3};
 
-use crate::dynamics::{rnea, Data, RneaError, State, STANDARD_GRAVITY};
-use crate::model::sensors::{frame_sensors, sensor_placement};
+use crate::dynamics::{forward_kinematics, rnea, Data, Pose, RneaError, State, STANDARD_GRAVITY};
+use crate::model::sensors::{frame_sensors, sensor_placement, world_from_frame0};
 use crate::model::Model;
 use angles::{AnglePlan, AngleSolver, PlanError};
 use calibrate::{sample_rotation, Calibration, Calibrator, StillnessConfig};
@@ -235,7 +235,8 @@ impl SubjectPipeline {
             world_omega: vec![Vector3::zeros(); model.n_frames()],
             q_raw: vec![0.0; nv],
             qd_raw: vec![0.0; nv],
-            base_raw: [0.0; 6],
+            // Until the right-foot sensor is seen: a flat foot at rest (gravity up, frame 0).
+            base_raw: [0.0, STANDARD_GRAVITY, 0.0, 0.0, 0.0, 0.0],
             angle_filter,
             rate_filter: ChannelFilter::new(kind, nv, config.rate_hz)?,
             base_filter: ChannelFilter::new(kind, 6, config.rate_hz)?,
@@ -350,6 +351,16 @@ impl SubjectPipeline {
                 self.calibration = Some(c);
                 self.q_raw.iter_mut().for_each(|v| *v = 0.0);
                 self.qd_raw.iter_mut().for_each(|v| *v = 0.0);
+                // Segments start in the calibrated N-pose: what a segment (the base
+                // included) holds until its sensor is first seen.
+                let n_pose = Pose {
+                    rotation: world_from_frame0(heading_rad),
+                    translation: Vector3::zeros(),
+                };
+                forward_kinematics(model, &mut self.data, &self.q_raw, &n_pose);
+                for (r, p) in self.world_r.iter_mut().zip(&self.data.world_from_frame) {
+                    *r = p.rotation;
+                }
                 self.last = None;
                 return Ok(Outcome::Calibrated { heading_rad });
             }

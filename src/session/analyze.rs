@@ -414,6 +414,9 @@ fn to_array<const N: usize>(v: &[f64]) -> [f64; N] {
     std::array::from_fn(|i| v[i])
 }
 
+/// Longest break in the data a lift spans, ns.
+const LIFT_BREAK_NS: u64 = 1_000_000_000;
+
 /// Lifts: hand-load episodes if the session has them, else extension episodes.
 fn lifts(rows: &[Row], loads: &[(u64, f64)], l5s1: &L5S1Outputs, lift_nm: f64) -> Vec<Lift> {
     let has_loads = loads.iter().any(|l| l.1 > 0.0);
@@ -423,6 +426,11 @@ fn lifts(rows: &[Row], loads: &[(u64, f64)], l5s1: &L5S1Outputs, lift_nm: f64) -
         .iter()
         .filter(|r| r.flags & ergostream_proto::flags::WARMING_UP == 0)
     {
+        // A lift does not span a break in the data.
+        if let Some(l) = current.filter(|l| r.time_ns > l.end_ns + LIFT_BREAK_NS) {
+            out.push(l);
+            current = None;
+        }
         let ext = r.named[l5s1.moments[0]];
         let on = if has_loads {
             r.hand_load_kg > 0.0
@@ -511,7 +519,20 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         filter: crate::pipeline::filter_choice(&service.filter).context("filter")?,
         ..PipelineConfig::default()
     };
-    let mut a = analyze(&model, frames, &input.loads, config, offline)?;
+    let derived = frames.iter().any(|f| {
+        let foot = &f.samples[ergostream_proto::SensorSite::RightFoot as usize];
+        f.valid_mask != 0 && foot.status & ergostream_proto::status::GYRO_DERIVED != 0
+    });
+    if derived && !offline {
+        eprintln!(
+            "warning: {}: angular rates derived from orientations (an imported table): the live \
+             filter takes them as measured and their noise reaches the loads; --offline is the \
+             analysis for such data",
+            args.file.display()
+        );
+    }
+    let mut a = analyze(&model, frames, &input.loads, config, offline)
+        .with_context(|| format!("analysing {}", args.file.display()))?;
     if a.rows.is_empty() {
         bail!(
             "{}: no output: no still N-pose of {} s to calibrate from (a session must start with one)",
@@ -529,7 +550,8 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         args.file.with_file_name(format!("{stem}_analysis"))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let t0 = a.rows.first().map_or(0, |r| r.time_ns);
+    // Times in the outputs count from the session's first frame, as `inspect`'s do.
+    let t0 = frames[0].timestamp_ns;
     let secs = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
     let written = Instant::now();
     let rows = &a.rows;
@@ -644,7 +666,10 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             },
         )
         }));
-        if !args.no_plot {
+        if args.no_plot {
+            // No stale plot of an earlier analysis beside these tables.
+            let _ = std::fs::remove_file(out.join("l5s1.png"));
+        } else {
             jobs.push(s.spawn(|| -> Result<()> {
                 let l5s1 = L5S1Outputs::find(&model)?;
                 let series = super::plot::Series {

@@ -131,8 +131,8 @@ pub struct Imported {
     pub duplicate_rows: usize,
 }
 
-/// Rates `import` accepts, Hz.
-pub const RATE_RANGE_HZ: std::ops::RangeInclusive<f64> = 1.0..=10_000.0;
+/// Rates `import` accepts, Hz (the paper's 2.5 Hz filter needs more than 5 Hz).
+pub const RATE_RANGE_HZ: std::ops::RangeInclusive<f64> = 10.0..=10_000.0;
 
 /// Largest angular rate (rad/s) and free acceleration (m/s^2) a table may give; beyond
 /// them a value is taken as corrupt (sensors saturate near 35 rad/s and 160 m/s^2).
@@ -142,10 +142,9 @@ pub const MAX_FREE_ACC_M_S2: f64 = 2000.0;
 /// Largest hand load a table may give, kg.
 pub const MAX_HAND_LOAD_KG: f64 = 500.0;
 
-/// The frame rate of a table from its time column (s): the mean of the steps within
-/// half a step of the median (so gaps do not count and rounded times average out),
-/// snapped to a whole Hz within 0.5 %.
-pub(crate) fn rate_from_times(times: &[f64]) -> Option<f64> {
+/// The clock rate of a table's time column (s), Hz: the mean of the steps up to twice
+/// the median, so gaps do not count and jitter and rounded times average out.
+pub(crate) fn clock_rate(times: &[f64]) -> Option<f64> {
     let mut steps: Vec<f64> = times
         .windows(2)
         .map(|w| w[1] - w[0])
@@ -156,13 +155,15 @@ pub(crate) fn rate_from_times(times: &[f64]) -> Option<f64> {
     }
     steps.sort_by(f64::total_cmp);
     let median = steps[steps.len() / 2];
-    let near: Vec<f64> = steps
-        .into_iter()
-        .filter(|d| (d - median).abs() <= 0.5 * median)
-        .collect();
+    let near: Vec<f64> = steps.into_iter().filter(|d| *d <= 2.0 * median).collect();
     let rate = near.len() as f64 / near.iter().sum::<f64>();
-    let whole = rate.round();
-    rate.is_finite().then(|| {
+    rate.is_finite().then_some(rate)
+}
+
+/// [`clock_rate`] as a nominal rate: a whole Hz if within 0.5 %, else to 0.01 Hz.
+pub(crate) fn rate_from_times(times: &[f64]) -> Option<f64> {
+    clock_rate(times).map(|rate| {
+        let whole = rate.round();
         if (rate - whole).abs() <= 0.005 * rate {
             whole
         } else {
@@ -172,21 +173,21 @@ pub(crate) fn rate_from_times(times: &[f64]) -> Option<f64> {
 }
 
 /// The rate to import at: `--rate` if given, else the table's stated rate, else the
-/// one its time column shows. A stated rate more than 5 % from the time column's is
-/// refused (give `--rate` to overrule it).
+/// one its time column shows. A given or stated rate more than 5 % from the time
+/// column's is refused.
 pub(crate) fn choose_rate(option: Option<f64>, stated: Option<f64>, times: &[f64]) -> Result<f64, String> {
     let shown = rate_from_times(times);
-    let rate = match (option, stated, shown) {
-        (Some(r), ..) => r,
-        (None, Some(r), Some(s)) if (r - s).abs() > 0.05 * s => {
-            return Err(format!(
-                "the stated rate {r} Hz disagrees with the time column's {s} Hz (give --rate)"
-            ))
-        }
-        (None, Some(r), _) => r,
-        (None, None, Some(s)) => s,
+    let (rate, what) = match (option, stated, shown) {
+        (Some(r), ..) => (r, "--rate"),
+        (None, Some(r), _) => (r, "the stated rate"),
+        (None, None, Some(s)) => (s, "the time column's rate"),
         (None, None, None) => return Err("too few rows to tell the rate: give --rate".into()),
     };
+    if let Some(s) = shown.filter(|s| (rate - s).abs() > 0.05 * s) {
+        return Err(format!(
+            "{what} {rate} Hz disagrees with the time column's {s} Hz"
+        ));
+    }
     if !RATE_RANGE_HZ.contains(&rate) {
         return Err(format!(
             "rate {rate} Hz is outside {}-{} Hz",
@@ -249,20 +250,27 @@ impl FrameSink {
         self.rows.iter().map(|r| r.0).collect()
     }
 
-    /// The frames numbered at `rate_hz` (sequence = time since the first row x rate, so
-    /// missing rows become gaps), and how many rows fell in the same period as the
-    /// previous frame and were dropped.
+    /// The frames numbered: sequence = time since the first row x the time column's
+    /// clock rate ([`clock_rate`], else `rate_hz`), rounded, and at least one more than
+    /// the previous frame's, so missing rows become gaps while clock jitter neither
+    /// drops rows nor invents gaps. A row less than a quarter period after the previous
+    /// one is dropped as a duplicate (counted).
     pub fn finish(self, rate_hz: f64) -> (Vec<ImuFrame>, usize) {
-        let first = self.rows.first().map_or(0.0, |r| r.0);
+        let times = self.times();
+        let rate = clock_rate(&times).unwrap_or(rate_hz);
+        let first = times.first().copied().unwrap_or(0.0);
         let mut frames: Vec<ImuFrame> = Vec::with_capacity(self.rows.len());
         let mut dropped = 0;
+        let mut last: Option<f64> = None;
         for (t, mut f) in self.rows {
-            f.sequence = ((t - first) * rate_hz).round() as u64;
-            if frames.last().is_some_and(|p| p.sequence == f.sequence) {
+            if last.is_some_and(|l| (t - l) * rate < 0.25) {
                 dropped += 1;
-            } else {
-                frames.push(f);
+                continue;
             }
+            let at = ((t - first) * rate).round() as u64;
+            f.sequence = frames.last().map_or(at, |p| at.max(p.sequence + 1));
+            last = Some(t);
+            frames.push(f);
         }
         (frames, dropped)
     }
@@ -351,7 +359,8 @@ pub struct ImportArgs {
     /// Table format (default: from the file's extension).
     #[arg(long, value_enum)]
     pub format: Option<Format>,
-    /// World convention of the table (default: y-up for `.sto`, z-up for CSV).
+    /// World convention of the table (default: y-up for `.sto`; for CSV its `# world=`
+    /// comment, else z-up).
     #[arg(long, value_enum)]
     pub world: Option<World>,
     /// Column-name map (`column = sensor` lines) for names other than the built-in ones.
@@ -362,6 +371,16 @@ pub struct ImportArgs {
     pub rate: Option<f64>,
     #[arg(long, default_value_t = 1)]
     pub subject: u32,
+}
+
+/// Refuses to write `output` over `input`.
+fn refuse_same_file(input: &Path, output: &Path) -> Result<()> {
+    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize()) {
+        if a == b {
+            bail!("{}: the output would overwrite the input", output.display());
+        }
+    }
+    Ok(())
 }
 
 fn format_of(path: &Path) -> Option<Format> {
@@ -386,7 +405,12 @@ pub fn import(args: &ImportArgs) -> Result<()> {
             );
         }
     }
-    let text = std::fs::read_to_string(&args.file).with_context(|| format!("reading {name}"))?;
+    refuse_same_file(&args.file, &args.out)?;
+    let bytes = std::fs::read(&args.file).with_context(|| format!("reading {name}"))?;
+    let text = String::from_utf8_lossy(&bytes);
+    if matches!(text, std::borrow::Cow::Owned(_)) {
+        eprintln!("{name}: not valid UTF-8; undecodable bytes replaced (a number holding one is refused)");
+    }
     let map = match &args.map {
         Some(p) => {
             let m = p.display().to_string();
@@ -402,10 +426,7 @@ pub fn import(args: &ImportArgs) -> Result<()> {
             let world = args.world.unwrap_or(World::YUp);
             super::opensim::read_orientations(&text, &name, world, &map, args.subject, args.rate)?
         }
-        Format::Csv => {
-            let world = args.world.unwrap_or(World::ZUp);
-            super::orientation_csv::read(&text, &name, world, &map, args.subject, args.rate)?
-        }
+        Format::Csv => super::orientation_csv::read(&text, &name, args.world, &map, args.subject, args.rate)?,
     };
     let Imported {
         mut frames,
@@ -424,6 +445,9 @@ pub fn import(args: &ImportArgs) -> Result<()> {
         eprintln!("{name}: {duplicate_rows} rows less than a period after the previous one, dropped");
     }
     derive_rates(&mut frames, rate_hz);
+    if frames.iter().all(|f| f.valid_mask == 0) {
+        bail!("{name}: no sample of any sensor: nothing to import");
+    }
     let (mut samples, mut derived, mut no_acc) = (0usize, 0usize, 0usize);
     for f in &frames {
         let present = f
@@ -503,6 +527,9 @@ pub fn export(args: &ExportArgs) -> Result<()> {
         let file = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
         Ok(std::io::BufWriter::new(file))
     };
+    for p in [&args.orientations, &args.csv].into_iter().flatten() {
+        refuse_same_file(&args.file, p)?;
+    }
     if let Some(p) = &args.orientations {
         let mut out = create(p)?;
         let world = args.world.unwrap_or(World::YUp);

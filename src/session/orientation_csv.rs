@@ -1,9 +1,10 @@
 //! Orientation CSV: the table layout `import` reads from other systems and `export
 //! --csv` writes.
 //!
-//! Comma-separated, one header row, `#` lines are comments; a comment `# rate_hz=R`
-//! before the header states the frame rate (`--rate` overrules it; without either,
-//! the time column gives it). Columns, in any order:
+//! Comma-separated, one header row, `#` lines are comments; comments before the header
+//! may state the frame rate `# rate_hz=R` (`--rate` overrules it; without either, the
+//! time column gives it) and the world convention `# world=z-up|y-up` (`--world`
+//! overrules it; default z-up). Columns, in any order:
 //! - `time_s` (or `time`): seconds, increasing (counted from the first row, so epoch
 //!   times work);
 //! - per sensor, `<sensor>_qw`, `_qx`, `_qy`, `_qz`: the unit quaternion rotating
@@ -56,7 +57,7 @@ struct Found {
 pub fn read(
     text: &str,
     file: &str,
-    world: World,
+    world: Option<World>,
     map: &[(String, SensorSite)],
     subject: u32,
     rate_hz: Option<f64>,
@@ -182,18 +183,24 @@ pub fn read(
         ));
     }
 
-    let mut stated = None;
-    for (i, l) in text
+    let (mut stated, mut stated_world) = (None, None);
+    let comments = text
         .lines()
         .enumerate()
         .take(header_line - 1)
-        .filter(|(_, l)| comment(l))
-    {
-        if let Some(v) = l.trim_start_matches('#').trim().strip_prefix("rate_hz=") {
+        .filter(|(_, l)| comment(l));
+    for (i, l) in comments {
+        let l = l.trim_start_matches('#').trim();
+        if let Some(v) = l.strip_prefix("rate_hz=") {
             let r = v.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
             stated = Some(r.ok_or_else(|| err(i + 1, "rate_hz", format!("`{v}` is not a positive rate")))?);
         }
+        if let Some(v) = l.strip_prefix("world=") {
+            let w = <World as clap::ValueEnum>::from_str(v.trim(), true);
+            stated_world = Some(w.map_err(|_| err(i + 1, "world", format!("`{v}` is not z-up or y-up")))?);
+        }
     }
+    let world = world.or(stated_world).unwrap_or(World::ZUp);
     let number = |r: &csv::StringRecord, k: usize, line: usize| -> Result<f64, TableError> {
         let cell = &r[k];
         if cell.is_empty() {
@@ -312,7 +319,9 @@ pub fn write(
         }
     }
     let mut t = TableWriter::new(out, b',');
+    let world_name = <World as clap::ValueEnum>::to_possible_value(&world).map(|v| v.get_name().to_string());
     t.line(&format!("# rate_hz={rate_hz}"))?;
+    t.line(&format!("# world={}", world_name.unwrap_or_default()))?;
     t.line(&header.join(","))?;
     let t0 = frames.first().map_or(0, |f| f.timestamp_ns);
     let to_file = world.file_from_ours();

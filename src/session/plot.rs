@@ -51,6 +51,25 @@ fn register_font() {
     });
 }
 
+/// Index ranges of the runs of `t` (s) without a break longer than five times the
+/// median step.
+pub fn runs(t: &[f64]) -> Vec<std::ops::Range<usize>> {
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    // With fewer than two times there is no step and no break.
+    let median = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
+    let mut out = Vec::new();
+    let mut start = 0;
+    for k in 1..t.len() {
+        if t[k] - t[k - 1] > 5.0 * median {
+            out.push(start..k);
+            start = k;
+        }
+    }
+    out.push(start..t.len());
+    out
+}
+
 /// At most `2 columns` points that keep each column's smallest and largest value, in
 /// time order; non-finite values are left out.
 pub fn envelope(t: &[f64], v: &[f64], columns: usize) -> Vec<(f64, f64)> {
@@ -173,12 +192,19 @@ pub fn l5s1_png(
             }
         }
         let columns = area.dim_in_pixel().0 as usize;
-        chart
-            .draw_series(LineSeries::new(
-                envelope(&series.time_s, v, columns),
-                LINE.stroke_width(1),
-            ))
-            .map_err(|e| err(&e))?
+        // One line per run of data: a break is not drawn as if measured.
+        let mut drawn = None;
+        for run in runs(&series.time_s) {
+            let share = (columns * run.len() / series.time_s.len().max(1)).max(1);
+            let points = envelope(&series.time_s[run.clone()], &v[run], share);
+            drawn = Some(
+                chart
+                    .draw_series(LineSeries::new(points, LINE.stroke_width(1)))
+                    .map_err(|e| err(&e))?,
+            );
+        }
+        let Some(drawn) = drawn else { continue };
+        drawn
             .label("estimate")
             .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], LINE.stroke_width(2)));
         if k == 0 {
@@ -214,6 +240,13 @@ pub fn l5s1_png(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn runs_split_at_breaks() {
+        let t = [0.0, 0.01, 0.02, 0.03, 1.0, 1.01, 1.02, 5.0];
+        assert_eq!(runs(&t), vec![0..4, 4..7, 7..8]);
+        assert_eq!(runs(&[0.5]), vec![0..1]);
+    }
 
     /// Corrupt values (infinite, NaN, absurdly large) are drawn clipped, not looped on.
     #[test]
