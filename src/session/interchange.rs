@@ -448,6 +448,18 @@ pub fn import(args: &ImportArgs) -> Result<()> {
     if frames.iter().all(|f| f.valid_mask == 0) {
         bail!("{name}: no sample of any sensor: nothing to import");
     }
+    let seen = frames.iter().fold(0u32, |m, f| m | f.valid_mask);
+    let absent: Vec<&str> = SensorSite::ALL
+        .iter()
+        .filter(|s| seen & (1 << **s as u32) == 0)
+        .map(|s| s.name())
+        .collect();
+    if !absent.is_empty() {
+        eprintln!(
+            "warning: {name}: no samples of {}: the pipeline calibrates only with all 16 sensors",
+            absent.join(", ")
+        );
+    }
     let (mut samples, mut derived, mut no_acc) = (0usize, 0usize, 0usize);
     for f in &frames {
         let present = f
