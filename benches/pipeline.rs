@@ -74,7 +74,7 @@ fn bench(c: &mut Criterion) {
             black_box(q[0])
         })
     });
-    let mut f = ChannelFilter::new(FilterKind::SavitzkyGolay { half_window: 4 }, 38, 100.0).unwrap();
+    let mut f = ChannelFilter::new(FilterKind::SavitzkyGolay { half_window_s: 0.04 }, 38, 100.0).unwrap();
     let (mut v, mut r, mut a) = (vec![0.0; 38], vec![0.0; 38], vec![0.0; 38]);
     c.bench_function("savitzky_golay_38_channels", |b| {
         b.iter(|| {

@@ -162,7 +162,14 @@ fn butterworth_delay_matches_its_closed_form() {
 #[test]
 fn savitzky_golay_is_exact_for_quadratics() {
     for half in [1, 3, 4, 10] {
-        let mut f = ChannelFilter::new(FilterKind::SavitzkyGolay { half_window: half }, 2, 100.0).unwrap();
+        let mut f = ChannelFilter::new(
+            FilterKind::SavitzkyGolay {
+                half_window_s: half as f64 / 100.0,
+            },
+            2,
+            100.0,
+        )
+        .unwrap();
         assert_eq!(f.delay_samples(), half as f64);
         let p = |t: f64| [1.0 + 2.0 * t - 3.0 * t * t, -0.5 * t];
         let (mut v, mut r, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
@@ -183,7 +190,7 @@ fn savitzky_golay_is_exact_for_quadratics() {
 #[test]
 fn value_only_push_matches_the_full_push() {
     for kind in [
-        FilterKind::SavitzkyGolay { half_window: 4 },
+        FilterKind::SavitzkyGolay { half_window_s: 0.04 },
         FilterKind::Butterworth {
             order: 6,
             cutoff_hz: 2.5,
@@ -210,5 +217,8 @@ fn bad_parameters_are_refused() {
     assert!(butterworth_sos(5, 2.5, 100.0).is_err());
     assert!(butterworth_sos(6, 60.0, 100.0).is_err());
     assert!(butterworth_sos(6, 2.5, 0.0).is_err());
-    assert!(ChannelFilter::new(FilterKind::SavitzkyGolay { half_window: 0 }, 1, 100.0).is_err());
+    assert!(ChannelFilter::new(FilterKind::SavitzkyGolay { half_window_s: 0.0 }, 1, 100.0).is_err());
+    // The same ±40 ms at 1000 Hz is 81 points, 40 samples late.
+    let f = ChannelFilter::new(FilterKind::SavitzkyGolay { half_window_s: 0.04 }, 1, 1000.0).unwrap();
+    assert_eq!(f.delay_samples(), 40.0);
 }

@@ -18,8 +18,10 @@ use nalgebra::{Complex, DMatrix};
 pub enum FilterKind {
     /// Low-pass Butterworth of even `order` at `cutoff_hz`.
     Butterworth { order: usize, cutoff_hz: f64 },
-    /// Quadratic Savitzky–Golay fit over `2 half_window + 1` samples.
-    SavitzkyGolay { half_window: usize },
+    /// Quadratic Savitzky–Golay fit over `half_window_s` either side of the centre, s
+    /// (rounded to whole samples at the filter's rate: `2 round(half_window_s rate) + 1`
+    /// samples), so the smoothing is the same at any rate.
+    SavitzkyGolay { half_window_s: f64 },
 }
 
 /// Why a filter cannot be built.
@@ -29,11 +31,14 @@ pub enum FilterError {
     Order(usize),
     #[error("cut-off {cutoff_hz} Hz: must lie between 0 and the Nyquist frequency {nyquist_hz} Hz")]
     Cutoff { cutoff_hz: f64, nyquist_hz: f64 },
-    #[error("Savitzky–Golay half window {0}: must be between 1 and 50")]
-    Window(usize),
+    #[error("Savitzky–Golay half window {half_window_s} s at {rate_hz} Hz: must be 1 to {MAX_HALF_WINDOW} samples")]
+    Window { half_window_s: f64, rate_hz: f64 },
     #[error("sample rate {0} Hz: must be positive")]
     Rate(f64),
 }
+
+/// Most samples either side of a Savitzky–Golay window's centre.
+pub const MAX_HALF_WINDOW: usize = 500;
 
 /// One second-order section `(b0, b1, b2, a1, a2)` with `a0 = 1`.
 pub type Section = [f64; 5];
@@ -235,10 +240,15 @@ impl ChannelFilter {
                     history: vec![[0.0; 3]; channels],
                 }
             }
-            FilterKind::SavitzkyGolay { half_window } => {
-                if half_window == 0 || half_window > 50 {
-                    return Err(FilterError::Window(half_window));
+            FilterKind::SavitzkyGolay { half_window_s } => {
+                let half_window = (half_window_s * rate_hz).round();
+                if !(1.0..=MAX_HALF_WINDOW as f64).contains(&half_window) {
+                    return Err(FilterError::Window {
+                        half_window_s,
+                        rate_hz,
+                    });
                 }
+                let half_window = half_window as usize;
                 let weights = savitzky_golay_weights(half_window);
                 Core::SavitzkyGolay {
                     ring: vec![0.0; 2 * weights[0].len() * channels],

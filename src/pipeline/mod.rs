@@ -55,9 +55,9 @@ pub const FILTERS: [FilterChoice; 3] = [
     },
     FilterChoice {
         name: "sg-gyro",
-        kind: FilterKind::SavitzkyGolay { half_window: 4 },
+        kind: FilterKind::SavitzkyGolay { half_window_s: 0.04 },
         rates_from_gyro: true,
-        about: "9-point Savitzky-Golay on the angles and on gyroscope joint rates (40 ms delay)",
+        about: "Savitzky-Golay over ±40 ms (9 points at 100 Hz) on the angles and on gyroscope joint rates (40 ms delay)",
     },
 ];
 
