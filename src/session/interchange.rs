@@ -442,7 +442,7 @@ pub fn import(args: &ImportArgs) -> Result<()> {
         );
     }
     if duplicate_rows > 0 {
-        eprintln!("{name}: {duplicate_rows} rows less than a period after the previous one, dropped");
+        eprintln!("{name}: {duplicate_rows} rows less than a quarter period after the previous one, dropped");
     }
     derive_rates(&mut frames, rate_hz);
     if frames.iter().all(|f| f.valid_mask == 0) {
@@ -490,13 +490,14 @@ pub fn import(args: &ImportArgs) -> Result<()> {
     let mut loads = hand_loads.iter().peekable();
     for f in &frames {
         while let Some(l) = loads.next_if(|l| l.0 <= f.timestamp_ns) {
-            w.write(&load(l))?;
+            w.write(&load(l)).with_context(|| format!("writing {out}"))?;
         }
-        w.write(&Record::Imu(Box::new(*f)))?;
+        w.write(&Record::Imu(Box::new(*f)))
+            .with_context(|| format!("writing {out}"))?;
     }
     // Changes on rows dropped after the last frame still end the session's load.
     for l in loads {
-        w.write(&load(l))?;
+        w.write(&load(l)).with_context(|| format!("writing {out}"))?;
     }
     w.flush().with_context(|| format!("writing {out}"))?;
     eprintln!(
