@@ -534,12 +534,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let mut a = analyze(&model, frames, &input.loads, config, offline)
         .with_context(|| format!("analysing {}", args.file.display()))?;
     if a.rows.is_empty() {
-        let seen = frames.iter().fold(0u32, |m, f| m | f.valid_mask);
-        let absent: Vec<&str> = ergostream_proto::SensorSite::ALL
-            .iter()
-            .filter(|s| seen & (1 << **s as u32) == 0)
-            .map(|s| s.name())
-            .collect();
+        let absent = super::absent_sensors(frames);
         if !absent.is_empty() {
             bail!(
                 "{}: no output: calibration needs all 16 sensors; never present: {}",

@@ -57,10 +57,15 @@ impl TableError {
     }
 }
 
+/// `text` without a leading UTF-8 byte-order mark.
+pub(crate) fn without_bom(text: &str) -> &str {
+    text.strip_prefix('\u{feff}').unwrap_or(text)
+}
+
 /// Column-name overrides: lines `column = sensor` (sensor as `SensorSite::name`, e.g.
 /// `right_foot`); `#` starts a comment.
 pub fn parse_map(text: &str, file: &str) -> Result<Vec<(String, SensorSite)>, TableError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = without_bom(text);
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
@@ -448,12 +453,7 @@ pub fn import(args: &ImportArgs) -> Result<()> {
     if frames.iter().all(|f| f.valid_mask == 0) {
         bail!("{name}: no sample of any sensor: nothing to import");
     }
-    let seen = frames.iter().fold(0u32, |m, f| m | f.valid_mask);
-    let absent: Vec<&str> = SensorSite::ALL
-        .iter()
-        .filter(|s| seen & (1 << **s as u32) == 0)
-        .map(|s| s.name())
-        .collect();
+    let absent = super::absent_sensors(&frames);
     if !absent.is_empty() {
         eprintln!(
             "warning: {name}: no samples of {}: the pipeline calibrates only with all 16 sensors",

@@ -10,8 +10,9 @@ use std::io::Write;
 use ergostream_proto::{ImuFrame, SensorSite};
 use nalgebra::{Quaternion, UnitQuaternion};
 
-use super::interchange::{choose_rate, columns_to_sites, set_orientation, FrameSink};
-pub use super::interchange::{Imported, TableError, World};
+use super::interchange::{
+    choose_rate, columns_to_sites, set_orientation, without_bom, FrameSink, Imported, TableError, World,
+};
 
 /// OpenSense column name of each of our sensors (chest has none in OpenSense; ours is
 /// `sternum_imu`).
@@ -82,7 +83,7 @@ pub fn read_orientations(
     rate_hz: Option<f64>,
 ) -> Result<Imported, TableError> {
     let err = TableError::in_file(file);
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = without_bom(text);
     let mut lines = text.lines().enumerate();
     let mut end_line = None;
     let mut stated = None;

@@ -24,8 +24,8 @@ use ergostream_proto::{status, ImuFrame, SensorSite, N_SENSORS};
 use nalgebra::Vector3;
 
 use super::interchange::{
-    choose_rate, set_orientation, site_named, FrameSink, Imported, TableError, World, MAX_FREE_ACC_M_S2,
-    MAX_HAND_LOAD_KG, MAX_RATE_RAD_S,
+    choose_rate, set_orientation, site_named, without_bom, FrameSink, Imported, TableError, World,
+    MAX_FREE_ACC_M_S2, MAX_HAND_LOAD_KG, MAX_RATE_RAD_S,
 };
 use super::table::TableWriter;
 
@@ -63,7 +63,7 @@ pub fn read(
     rate_hz: Option<f64>,
 ) -> Result<Imported, TableError> {
     let err = TableError::in_file(file);
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = without_bom(text);
     let mut reader = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
         .trim(csv::Trim::All)
