@@ -3,23 +3,18 @@
 //! plus the copy into the wire frames. Frames come from the simulator with typical
 //! noise (stoop-asymmetric-close), replayed with increasing sequence numbers.
 
-use clap::Parser;
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
 use ergostream::pipeline::filter::{ChannelFilter, FilterKind};
 use ergostream::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline};
 use ergostream::service::fill_outputs;
-use ergostream::simulate::{Session, SimulateArgs};
+use ergostream::sim::suit::Noise;
+use ergostream::simulate::{Session, SimConfig};
 use ergostream_proto::{ImuFrame, JointFrame, LoadFrame};
 
-#[derive(Parser)]
-struct Wrap {
-    #[command(flatten)]
-    args: SimulateArgs,
-}
-
 fn frames() -> (ergostream::model::Model, Vec<ImuFrame>) {
-    let args = Wrap::parse_from(["sim", "--task", "stoop-asymmetric-close", "--noise", "typical"]).args;
+    let args = SimConfig::offline("stoop-asymmetric-close", Noise::Typical, 1, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let frames = (0..650u64)

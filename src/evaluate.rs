@@ -18,7 +18,8 @@ use crate::ingest::FrameCheck;
 use crate::pipeline::loads::L5S1Outputs;
 use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
 use crate::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline, DEFAULT_FILTER, FILTERS};
-use crate::simulate::{NoiseArg, Session, SimulateArgs};
+use crate::sim::suit::Noise;
+use crate::simulate::{NoiseArg, Session, SimConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct EvaluateArgs {
@@ -121,7 +122,11 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
         let names: Vec<&str> = FILTERS.iter().map(|f| f.name).collect();
         bail!("unknown filter `{}` (known: {})", args.filter, names.join(", "));
     };
-    let sim_args = SimulateArgs::offline(&args.task, args.noise, args.seed, args.body.clone());
+    let noise = match args.noise {
+        NoiseArg::None => Noise::None,
+        NoiseArg::Typical => Noise::Typical,
+    };
+    let sim_args = SimConfig::offline(&args.task, noise, args.seed, args.body.spec()?);
     let mut session = Session::new(&sim_args)?;
     for l in &mut session.movement.loads {
         l.2 = args.load_kg;

@@ -11,10 +11,11 @@ use rand::{Rng, SeedableRng};
 
 use crate::cli::{BodyArgs, IpcArgs};
 use crate::clock::monotonic_ns;
-use crate::dynamics::{forward_kinematics, rnea, Data, Pose, State};
+use crate::dynamics::{forward_kinematics, rnea, Data, Pose, RneaError, State};
 use crate::ipc::StreamPublisher;
+use crate::model::spec::{BodyError, BodySpec};
 use crate::model::Model;
-use crate::sim::suit::{NoiseConfig, Suit};
+use crate::sim::suit::{Noise, Suit};
 use crate::sim::tasks;
 use crate::sim::Movement;
 
@@ -75,31 +76,71 @@ pub struct SimulateArgs {
 }
 
 impl SimulateArgs {
-    /// One subject, unpaced, 100 Hz, 2 s lead-in: the session `evaluate` and tests
-    /// step through in-process.
-    pub fn offline(task: &str, noise: NoiseArg, seed: u64, body: BodyArgs) -> Self {
-        SimulateArgs {
+    /// The library's description of what to simulate.
+    pub fn sim_config(&self) -> Result<SimConfig> {
+        Ok(SimConfig {
+            task: self.task.clone(),
+            subjects: self.subjects,
+            first_subject: self.first_subject,
+            noise: match self.noise {
+                NoiseArg::None => Noise::None,
+                NoiseArg::Typical => Noise::Typical,
+            },
+            seed: self.seed,
+            lead_in_s: self.lead_in,
+            rate_hz: self.rate_hz,
+            body: self.body.spec()?,
+        })
+    }
+}
+
+/// What to simulate: the movement, the workers and their suits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Movement (see [`tasks::ALL_TASKS`]); repeats.
+    pub task: String,
+    /// Number of workers; subject ids run from `first_subject`.
+    pub subjects: u32,
+    pub first_subject: u32,
+    pub noise: Noise,
+    pub seed: u64,
+    /// Still N-pose before each repetition of a task, s.
+    pub lead_in_s: f64,
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+    pub body: BodySpec,
+}
+
+impl SimConfig {
+    /// One subject, 100 Hz, 2 s lead-in: the session `evaluate` and tests step through
+    /// in-process.
+    pub fn offline(task: &str, noise: Noise, seed: u64, body: BodySpec) -> Self {
+        SimConfig {
             task: task.into(),
             subjects: 1,
             first_subject: 1,
-            count: None,
-            duration: None,
-            speed: 1.0,
-            fast: true,
             noise,
             seed,
-            lead_in: 2.0,
+            lead_in_s: 2.0,
             rate_hz: 100.0,
-            stamp_at_send: false,
-            out: None,
-            truth_every: 1,
-            ipc: IpcArgs {
-                prefix: None,
-                iceoryx2_config: None,
-            },
             body,
         }
     }
+}
+
+/// Why a simulation could not be set up or stepped.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("rate ({rate_hz} Hz) and subjects ({subjects}) must be positive")]
+    NotPositive { rate_hz: f64, subjects: u32 },
+    #[error(transparent)]
+    Body(#[from] BodyError),
+    #[error("simulate needs the paper's whole-body model (38 variables, 42 named outputs)")]
+    WrongModel,
+    #[error("unknown task `{0}` (known: {known})", known = tasks::ALL_TASKS.join(", "))]
+    UnknownTask(String),
+    #[error(transparent)]
+    Dynamics(#[from] RneaError),
 }
 
 /// One simulated worker: movement, suit and the model's per-frame data.
@@ -121,25 +162,20 @@ pub struct Session {
 }
 
 impl Session {
-    pub fn new(args: &SimulateArgs) -> Result<Self> {
-        if !(args.rate_hz > 0.0 && args.speed > 0.0 && args.subjects > 0) {
-            bail!("--rate-hz, --speed and --subjects must be positive");
+    pub fn new(args: &SimConfig) -> Result<Self, SimError> {
+        if !(args.rate_hz > 0.0 && args.subjects > 0) {
+            return Err(SimError::NotPositive {
+                rate_hz: args.rate_hz,
+                subjects: args.subjects,
+            });
         }
         let model = args.body.build()?;
         if model.nv() != N_JOINT_VARIABLES || model.outputs.len() != N_NAMED_OUTPUTS {
-            bail!("simulate needs the paper's whole-body model (38 variables, 42 named outputs)");
+            return Err(SimError::WrongModel);
         }
-        let movement = tasks::movement(&args.task, args.seed, args.lead_in).with_context(|| {
-            format!(
-                "unknown task `{}` (known: {})",
-                args.task,
-                tasks::ALL_TASKS.join(", ")
-            )
-        })?;
-        let noise = match args.noise {
-            NoiseArg::None => NoiseConfig::NONE,
-            NoiseArg::Typical => NoiseConfig::TYPICAL,
-        };
+        let movement = tasks::movement(&args.task, args.seed, args.lead_in_s)
+            .ok_or_else(|| SimError::UnknownTask(args.task.clone()))?;
+        let noise = args.noise.config();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
         let workers = (args.first_subject..args.first_subject + args.subjects)
             .map(|id| {
@@ -163,7 +199,12 @@ impl Session {
 
     /// Frame `k` of worker `w` at sensor time `t_ns`: the IMU frame (None: lost) and
     /// the truth.
-    pub fn step(&mut self, w: usize, k: u64, t_ns: u64) -> Result<(Option<ImuFrame>, &TruthFrame)> {
+    pub fn step(
+        &mut self,
+        w: usize,
+        k: u64,
+        t_ns: u64,
+    ) -> Result<(Option<ImuFrame>, &TruthFrame), RneaError> {
         let (model, movement) = (&self.model, &self.movement);
         let w = &mut self.workers[w];
         let cycle = movement.duration_s().max(self.period_s);
@@ -191,7 +232,7 @@ fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Resul
     if args.subjects != 1 {
         bail!("--out writes one subject's session; drop --subjects");
     }
-    let mut session = Session::new(args)?;
+    let mut session = Session::new(&args.sim_config()?)?;
     let profile = args.body.profile();
     let source = format!(
         "ergostream simulate --task {} --noise {:?} --seed {}",
@@ -245,7 +286,10 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         };
         return write_file(args, path, frames);
     }
-    let mut session = Session::new(args)?;
+    if !(args.speed > 0.0) {
+        bail!("--speed must be positive");
+    }
+    let mut session = Session::new(&args.sim_config()?)?;
     let settings = args.ipc.settings()?;
     let node = settings.node(&format!("ergostream-simulate-{}", std::process::id()))?;
     let mut publishers = Vec::new();

@@ -60,19 +60,15 @@ fn rnea_and_forward_kinematics_do_not_allocate() {
 /// and missing sensors.
 #[test]
 fn the_pipeline_per_frame_does_not_allocate() {
-    use clap::Parser;
     use ergostream::ingest::FrameCheck;
+    use ergostream::model::spec::BodySpec;
     use ergostream::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
     use ergostream::service::fill_outputs;
-    use ergostream::simulate::{Session, SimulateArgs};
+    use ergostream::sim::suit::Noise;
+    use ergostream::simulate::{Session, SimConfig};
     use ergostream_proto::{JointFrame, LoadFrame};
 
-    #[derive(Parser)]
-    struct Wrap {
-        #[command(flatten)]
-        args: SimulateArgs,
-    }
-    let args = Wrap::parse_from(["sim", "--task", "stoop-asymmetric-close", "--noise", "typical"]).args;
+    let args = SimConfig::offline("stoop-asymmetric-close", Noise::Typical, 1, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut frames = Vec::new();

@@ -3,8 +3,10 @@
 
 use ergostream::evaluate::{evaluate, EvaluateArgs};
 use ergostream::ingest::{FrameCheck, Rejection};
+use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
-use ergostream::simulate::{NoiseArg, Session, SimulateArgs};
+use ergostream::sim::suit::Noise;
+use ergostream::simulate::{NoiseArg, Session, SimConfig};
 use ergostream_proto::{flags, ImuFrame, SensorSite};
 
 fn body() -> ergostream::cli::BodyArgs {
@@ -89,7 +91,7 @@ fn run_edited(
     frames: u64,
     mut edit: impl FnMut(u64, &mut ImuFrame) -> bool,
 ) -> Vec<(u64, Result<Outcome, Rejection>, u32, f64)> {
-    let args = SimulateArgs::offline(task, NoiseArg::None, 3, body());
+    let args = SimConfig::offline(task, Noise::None, 3, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
@@ -189,7 +191,7 @@ fn gaps_are_bridged_or_restart_the_filters() {
 /// hold time and finds the same mounting.
 #[test]
 fn recalibration_on_request() {
-    let args = SimulateArgs::offline("stand", NoiseArg::Typical, 4, body());
+    let args = SimConfig::offline("stand", Noise::Typical, 4, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
@@ -223,7 +225,7 @@ fn recalibration_on_request() {
 /// N-pose (here the squat's holds, with a 0.3 s hold time); the next N-pose does.
 #[test]
 fn recalibration_waits_for_the_n_pose() {
-    let args = SimulateArgs::offline("squat-symmetric-close", NoiseArg::None, 5, body());
+    let args = SimConfig::offline("squat-symmetric-close", Noise::None, 5, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut config = PipelineConfig::default();
@@ -254,7 +256,7 @@ fn recalibration_waits_for_the_n_pose() {
 fn an_alert_cut_by_a_long_gap_ends() {
     let mut active_at_gap = false;
     let mut seen = Vec::new();
-    let args = SimulateArgs::offline("stoop-symmetric-far", NoiseArg::None, 6, body());
+    let args = SimConfig::offline("stoop-symmetric-far", Noise::None, 6, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();

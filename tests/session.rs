@@ -496,13 +496,13 @@ mod opensense {
     use ergostream_proto::{ImuFrame, SensorSite};
 
     fn frames() -> Vec<ImuFrame> {
-        use clap::Parser;
-        #[derive(Parser)]
-        struct W {
-            #[command(flatten)]
-            a: ergostream::simulate::SimulateArgs,
-        }
-        let args = W::parse_from(["s", "--task", "squat-asymmetric-close", "--noise", "typical"]).a;
+        use ergostream::simulate::SimConfig;
+        let args = SimConfig::offline(
+            "squat-asymmetric-close",
+            ergostream::sim::suit::Noise::Typical,
+            1,
+            ergostream::model::spec::BodySpec::default(),
+        );
         let mut s = ergostream::simulate::Session::new(&args).unwrap();
         (0..400u64)
             .filter_map(|k| s.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap().0)

@@ -8,15 +8,10 @@ use std::time::Duration;
 
 use common::procs::{collect, ergostream, spawn_collecting, subscribed, wait_exit, wait_for, Prefix, Proc};
 
-use clap::Parser;
-use ergostream::simulate::{Session, SimulateArgs};
+use ergostream::model::spec::BodySpec;
+use ergostream::sim::suit::Noise;
+use ergostream::simulate::{Session, SimConfig};
 use ergostream_proto::ImuFrame;
-
-#[derive(Parser)]
-struct Wrap {
-    #[command(flatten)]
-    args: SimulateArgs,
-}
 
 #[test]
 fn every_frame_arrives_in_order_with_the_simulated_content() {
@@ -63,7 +58,11 @@ fn every_frame_arrives_in_order_with_the_simulated_content() {
     let lines = out.lock().unwrap().clone();
     let frames: Vec<ImuFrame> = lines.iter().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(frames.len(), 300);
-    let mut session = Session::new(&Wrap::parse_from([&["simulate"][..], &sim_args].concat()).args).unwrap();
+    let mut session = Session::new(&SimConfig {
+        first_subject: 3,
+        ..SimConfig::offline("squat-symmetric-close", Noise::None, 5, BodySpec::default())
+    })
+    .unwrap();
     for (k, f) in frames.iter().enumerate() {
         assert_eq!(f.sequence, k as u64, "frames in order, none missing");
         assert_eq!(f.subject_id, 3);

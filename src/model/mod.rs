@@ -9,6 +9,7 @@ mod expr;
 pub mod file;
 pub mod inertia;
 pub mod sensors;
+pub mod spec;
 pub mod subject;
 pub mod urdf;
 

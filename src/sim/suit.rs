@@ -13,6 +13,31 @@ use crate::model::sensors::sensor_placement;
 pub use crate::model::sensors::world_from_frame0;
 use crate::model::Model;
 
+/// A named sensor model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Noise {
+    /// Exact values.
+    None,
+    /// [`NoiseConfig::TYPICAL`].
+    Typical,
+}
+
+impl Noise {
+    pub fn config(self) -> NoiseConfig {
+        match self {
+            Noise::None => NoiseConfig::NONE,
+            Noise::Typical => NoiseConfig::TYPICAL,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Noise::None => "none",
+            Noise::Typical => "typical",
+        }
+    }
+}
+
 /// Sensor imperfections. All zero: exact values.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseConfig {

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::model::subject::Subject;
-use crate::model::{inertia, urdf, Model, ModelFile, Sex, PRESETS};
+use crate::model::spec::{BodySpec, SubjectSpec};
+use crate::model::{inertia, urdf, Model, Sex};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -141,58 +141,52 @@ pub enum SexArg {
 }
 
 impl BodyArgs {
-    /// The subject as a session header names it: `paper`, or `height=… mass=… sex=…`.
-    pub fn profile(&self) -> String {
-        match (self.height, self.mass, self.sex) {
-            (Some(h), Some(m), Some(s)) => format!("height={h} m mass={m} kg sex={s:?}").to_lowercase(),
-            _ => self.subject.clone().unwrap_or_else(|| "paper".into()),
-        }
-    }
-
-    /// Loads the model file and fits it to the requested subject.
-    pub fn build(&self) -> Result<Model> {
-        let (mut file, label) = match &self.model {
-            Some(path) => (ModelFile::read(path)?, path.display().to_string()),
-            None => {
-                let text = PRESETS
-                    .iter()
-                    .find(|p| p.0 == self.preset)
-                    .map(|p| p.1)
-                    .ok_or_else(|| crate::model::ModelError::UnknownPreset(self.preset.clone()))?;
-                let label = format!("<preset {}>", self.preset);
-                (ModelFile::parse(text, &label)?, label)
-            }
-        };
+    /// The library's description of the body these arguments name.
+    pub fn spec(&self) -> Result<BodySpec> {
         let subject = match (&self.subject, self.height, self.mass, self.sex) {
             (Some(s), ..) if s != "paper" => {
                 bail!("unknown subject `{s}` (known: paper; or give --height, --mass and --sex)")
             }
-            (_, Some(h), Some(m), Some(sex)) => Some(Subject::from_anthropometrics(
-                h,
-                m,
-                match sex {
+            (_, Some(stature_m), Some(mass_kg), Some(sex)) => Some(SubjectSpec::Anthropometrics {
+                stature_m,
+                mass_kg,
+                sex: match sex {
                     SexArg::M => Sex::Male,
                     SexArg::F => Sex::Female,
                 },
-            )?),
-            (Some(_), ..) => Some(Subject::paper()),
-            _ if !self.lengths.is_empty() => Some(Subject::paper()),
+            }),
+            (Some(_), ..) => Some(SubjectSpec::Paper),
             _ => None,
         };
-        if let Some(mut subject) = subject {
-            for spec in &self.lengths {
-                let (name, value) = spec
-                    .split_once('=')
-                    .with_context(|| format!("--length {spec}: expected NAME=METRES, e.g. l27=0.31"))?;
-                let metres: f64 = value
-                    .trim()
-                    .parse()
-                    .with_context(|| format!("--length {spec}: `{value}` is not a number"))?;
-                subject = subject.with_length(name.trim(), metres)?;
-            }
-            subject.apply(&mut file)?;
+        let mut lengths = Vec::new();
+        for spec in &self.lengths {
+            let (name, value) = spec
+                .split_once('=')
+                .with_context(|| format!("--length {spec}: expected NAME=METRES, e.g. l27=0.31"))?;
+            let metres: f64 = value
+                .trim()
+                .parse()
+                .with_context(|| format!("--length {spec}: `{value}` is not a number"))?;
+            lengths.push((name.trim().to_string(), metres));
         }
-        Ok(Model::build(file, &label)?)
+        Ok(BodySpec {
+            model: self.model.clone(),
+            preset: self.preset.clone(),
+            subject,
+            lengths,
+        })
+    }
+
+    /// The subject as a session header names it: `paper`, or `height=… mass=… sex=…`.
+    pub fn profile(&self) -> String {
+        self.spec()
+            .map(|s| s.profile())
+            .unwrap_or_else(|_| "paper".into())
+    }
+
+    /// Loads the model file and fits it to the requested subject.
+    pub fn build(&self) -> Result<Model> {
+        Ok(self.spec()?.build()?)
     }
 }
 
