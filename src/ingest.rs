@@ -167,42 +167,45 @@ pub enum StreamEnd {
     Signal,
 }
 
-/// Blocks on `sub`'s listener (WaitSet with a deadline) and calls `on` for every
-/// frame and every change of the source's state, until `on` returns
-/// [`CallbackProgression::Stop`] or the process is asked to terminate: by SIGINT or
-/// SIGTERM (iceoryx2's handling) when `stop` is `None`, else by `stop` turning true
-/// (checked at least every [`SOURCE_LOST_AFTER`]).
-pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<ipc::Service>,
-    sub: &StreamSubscriber<T>,
-    stop: Option<&AtomicBool>,
-    mut on: impl FnMut(StreamEvent<'_, T>) -> CallbackProgression,
-) -> Result<StreamEnd, IpcError> {
-    let stop_requested = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(if stop.is_some() {
-            SignalHandlingMode::Disabled
-        } else {
-            SignalHandlingMode::HandleTerminationRequests
-        })
-        .create::<ipc::Service>()
-        .map_err(|e| IpcError::Wait(format!("{e:?}")))?;
-    let guard = waitset
-        .attach_deadline(&sub.listener, SOURCE_LOST_AFTER)
-        .map_err(|e| IpcError::Wait(format!("{e:?}")))?;
-    let mut live = false;
-    let mut failure = None;
-    let mut stopped = false;
-    let mut drain = |on: &mut dyn FnMut(StreamEvent<'_, T>) -> CallbackProgression,
-                     live: &mut bool,
-                     history: bool|
-     -> bool {
+/// The handler of [`run_stream`] and the first error it or the stream raised.
+struct Handler<F, E> {
+    on: F,
+    failure: Option<E>,
+}
+
+impl<F, E> Handler<F, E> {
+    /// Calls the handler; true when the loop must end.
+    fn call<T>(&mut self, event: StreamEvent<'_, T>) -> bool
+    where
+        F: FnMut(StreamEvent<'_, T>) -> Result<CallbackProgression, E>,
+    {
+        match (self.on)(event) {
+            Ok(CallbackProgression::Continue) => false,
+            Ok(CallbackProgression::Stop) => true,
+            Err(e) => {
+                self.failure.get_or_insert(e);
+                true
+            }
+        }
+    }
+
+    /// Hands every waiting sample to the handler; true when the loop must end.
+    fn drain<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &mut self,
+        sub: &StreamSubscriber<T>,
+        live: &mut bool,
+        history: bool,
+    ) -> bool
+    where
+        F: FnMut(StreamEvent<'_, T>) -> Result<CallbackProgression, E>,
+        E: From<IpcError>,
+    {
         loop {
             match sub.receive() {
                 Ok(Some(v)) => {
                     if !*live {
                         *live = true;
-                        if on(StreamEvent::Live) == CallbackProgression::Stop {
+                        if self.call(StreamEvent::Live) {
                             return true;
                         }
                     }
@@ -211,21 +214,53 @@ pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
                     } else {
                         StreamEvent::Frame(&v)
                     };
-                    if on(event) == CallbackProgression::Stop {
+                    if self.call(event) {
                         return true;
                     }
                 }
                 Ok(None) => return false,
                 Err(e) => {
-                    failure = Some(e);
+                    self.failure.get_or_insert(e.into());
                     return true;
                 }
             }
         }
-    };
+    }
+}
+
+/// Blocks on `sub`'s listener (WaitSet with a deadline) and calls `on` for every
+/// frame and every change of the source's state, until `on` returns
+/// [`CallbackProgression::Stop`] or an error (returned as the loop's), or the process
+/// is asked to terminate: by SIGINT or SIGTERM (iceoryx2's handling) when `stop` is
+/// `None`, else by `stop` turning true (checked at least every [`SOURCE_LOST_AFTER`]).
+pub fn run_stream<T, E>(
+    node: &Node<ipc::Service>,
+    sub: &StreamSubscriber<T>,
+    stop: Option<&AtomicBool>,
+    on: impl FnMut(StreamEvent<'_, T>) -> Result<CallbackProgression, E>,
+) -> Result<StreamEnd, E>
+where
+    T: fmt::Debug + ZeroCopySend + Copy + 'static,
+    E: From<IpcError>,
+{
+    let stop_requested = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(if stop.is_some() {
+            SignalHandlingMode::Disabled
+        } else {
+            SignalHandlingMode::HandleTerminationRequests
+        })
+        .create::<ipc::Service>()
+        .map_err(IpcError::WaitSet)?;
+    let guard = waitset
+        .attach_deadline(&sub.listener, SOURCE_LOST_AFTER)
+        .map_err(IpcError::Attach)?;
+    let mut handler = Handler { on, failure: None };
+    let mut live = false;
+    let mut stopped = false;
     // Samples already waiting (history) come first.
-    if drain(&mut on, &mut live, true) {
-        return failure.map_or(Ok(StreamEnd::Stopped), Err);
+    if handler.drain(sub, &mut live, true) {
+        return handler.failure.map_or(Ok(StreamEnd::Stopped), Err);
     }
     let result = waitset.wait_and_process(|id| {
         if stop_requested() {
@@ -237,7 +272,7 @@ pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         } else if id.has_missed_deadline(&guard) {
             if live {
                 live = false;
-                if on(StreamEvent::Lost) == CallbackProgression::Stop {
+                if handler.call(StreamEvent::Lost) {
                     stopped = true;
                     return CallbackProgression::Stop;
                 }
@@ -247,24 +282,24 @@ pub fn run_stream<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         }
         if died {
             live = false;
-            if on(StreamEvent::Died) == CallbackProgression::Stop {
+            if handler.call(StreamEvent::Died) {
                 stopped = true;
                 return CallbackProgression::Stop;
             }
         }
-        if drain(&mut on, &mut live, false) {
+        if handler.drain(sub, &mut live, false) {
             stopped = true;
             return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
     });
-    if let Some(e) = failure {
+    if let Some(e) = handler.failure {
         return Err(e);
     }
     match result {
         _ if stop_requested() => Ok(StreamEnd::Signal),
         _ if stopped => Ok(StreamEnd::Stopped),
         Ok(_) => Ok(StreamEnd::Signal),
-        Err(e) => Err(IpcError::Wait(format!("{e:?}"))),
+        Err(e) => Err(IpcError::Wait(e).into()),
     }
 }

@@ -3,14 +3,26 @@
 //! event service, so receivers block on a WaitSet instead of polling).
 
 use std::fmt::Debug;
+use std::path::PathBuf;
 use std::time::Duration;
 
 use ergostream_proto::Topic;
+use iceoryx2::config::ConfigCreationError;
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::ListenerCreateError;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::notifier::{NotifierCreateError, NotifierNotifyError};
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::port::{ReceiveError, SendError};
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::service_name::ServiceNameError;
+use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError};
 
 /// Environment variable overriding the shared-memory name prefix.
 pub const PREFIX_ENV: &str = "ERGOSTREAM_IPC_PREFIX";
@@ -32,21 +44,101 @@ pub const MAX_PUBLISHERS: usize = 4;
 pub const MAX_SUBSCRIBERS: usize = 16;
 pub const MAX_NODES: usize = 40;
 
-/// Why iceoryx2 refused.
+/// Why iceoryx2 refused, with iceoryx2's own error as the source.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
-    #[error("iceoryx2 configuration: {0}")]
-    Config(String),
-    #[error("creating the iceoryx2 node: {0}")]
-    Node(String),
-    #[error("service `{service}`: {message}")]
-    Service { service: String, message: String },
-    #[error("service `{service}`: sending: {message}")]
-    Send { service: String, message: String },
-    #[error("service `{service}`: receiving: {message}")]
-    Receive { service: String, message: String },
-    #[error("waiting: {0}")]
-    Wait(String),
+    #[error("iceoryx2 configuration {file}: not a usable path")]
+    ConfigPath {
+        file: PathBuf,
+        #[source]
+        source: SemanticStringError,
+    },
+    #[error("iceoryx2 configuration {file}")]
+    ConfigFile {
+        file: PathBuf,
+        #[source]
+        source: ConfigCreationError,
+    },
+    #[error("prefix `{prefix}`: not a usable file name")]
+    Prefix {
+        prefix: String,
+        #[source]
+        source: SemanticStringError,
+    },
+    #[error("node name `{name}`")]
+    NodeName {
+        name: String,
+        #[source]
+        source: SemanticStringError,
+    },
+    #[error("creating the iceoryx2 node")]
+    Node(#[source] NodeCreationFailure),
+    #[error("service name `{service}`")]
+    ServiceName {
+        service: String,
+        #[source]
+        source: ServiceNameError,
+    },
+    #[error("service `{service}`: opening")]
+    OpenStream {
+        service: String,
+        #[source]
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    #[error("service `{service}`: opening")]
+    OpenEvent {
+        service: String,
+        #[source]
+        source: EventOpenOrCreateError,
+    },
+    #[error("service `{service}`: creating the publisher")]
+    Publisher {
+        service: String,
+        #[source]
+        source: PublisherCreateError,
+    },
+    #[error("service `{service}`: creating the subscriber")]
+    Subscriber {
+        service: String,
+        #[source]
+        source: SubscriberCreateError,
+    },
+    #[error("service `{service}`: creating the notifier")]
+    Notifier {
+        service: String,
+        #[source]
+        source: NotifierCreateError,
+    },
+    #[error("service `{service}`: creating the listener")]
+    Listener {
+        service: String,
+        #[source]
+        source: ListenerCreateError,
+    },
+    #[error("service `{service}`: sending")]
+    Send {
+        service: String,
+        #[source]
+        source: SendError,
+    },
+    #[error("service `{service}`: notifying")]
+    Notify {
+        service: String,
+        #[source]
+        source: NotifierNotifyError,
+    },
+    #[error("service `{service}`: receiving")]
+    Receive {
+        service: String,
+        #[source]
+        source: ReceiveError,
+    },
+    #[error("creating the wait set")]
+    WaitSet(#[source] WaitSetCreateError),
+    #[error("attaching to the wait set")]
+    Attach(#[source] WaitSetAttachmentError),
+    #[error("waiting")]
+    Wait(#[source] WaitSetRunError),
 }
 
 /// Where processes meet: the iceoryx2 configuration (its prefix isolates
@@ -65,17 +157,24 @@ impl IpcSettings {
     pub fn new(config_file: Option<&std::path::Path>, prefix: Option<&str>) -> Result<Self, IpcError> {
         let mut config = match config_file {
             Some(path) => {
-                let p = FilePath::new(path.as_os_str().as_encoded_bytes())
-                    .map_err(|e| IpcError::Config(format!("{}: {e:?}", path.display())))?;
-                Config::from_file(&p).map_err(|e| IpcError::Config(format!("{}: {e:?}", path.display())))?
+                let p = FilePath::new(path.as_os_str().as_encoded_bytes()).map_err(|source| {
+                    IpcError::ConfigPath {
+                        file: path.into(),
+                        source,
+                    }
+                })?;
+                Config::from_file(&p).map_err(|source| IpcError::ConfigFile {
+                    file: path.into(),
+                    source,
+                })?
             }
             None => Config::default(),
         };
         let env = std::env::var(PREFIX_ENV).ok();
         let prefix = prefix.map(str::to_string).or(env);
         if let Some(prefix) = prefix.or_else(|| config_file.is_none().then(|| DEFAULT_PREFIX.to_string())) {
-            config.global.prefix = FileName::new(prefix.as_bytes())
-                .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
+            config.global.prefix =
+                FileName::new(prefix.as_bytes()).map_err(|source| IpcError::Prefix { prefix, source })?;
         }
         Ok(IpcSettings {
             config,
@@ -84,7 +183,10 @@ impl IpcSettings {
     }
 
     pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-        let name = NodeName::new(name).map_err(|e| IpcError::Node(format!("{name}: {e:?}")))?;
+        let name = NodeName::new(name).map_err(|source| IpcError::NodeName {
+            name: name.into(),
+            source,
+        })?;
         NodeBuilder::new()
             .name(&name)
             .config(&self.config)
@@ -94,14 +196,14 @@ impl IpcSettings {
                 SignalHandlingMode::Disabled
             })
             .create::<ipc::Service>()
-            .map_err(|e| IpcError::Node(format!("{e:?}")))
+            .map_err(IpcError::Node)
     }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(name).map_err(|e| IpcError::Service {
+    ServiceName::new(name).map_err(|source| IpcError::ServiceName {
         service: name.into(),
-        message: format!("{e:?}"),
+        source,
     })
 }
 
@@ -116,9 +218,9 @@ fn event_service(
         .max_listeners(MAX_SUBSCRIBERS)
         .notifier_dead_event(EventId::new(DEAD_EVENT))
         .open_or_create()
-        .map_err(|e| IpcError::Service {
+        .map_err(|source| IpcError::OpenEvent {
             service: name.into(),
-            message: format!("{e:?}"),
+            source,
         })
 }
 
@@ -135,9 +237,9 @@ fn pubsub_service<T: Debug + ZeroCopySend + Copy + 'static>(
         .max_nodes(MAX_NODES)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| IpcError::Service {
+        .map_err(|source| IpcError::OpenStream {
             service: name.into(),
-            message: format!("{e:?}"),
+            source,
         })
 }
 
@@ -151,19 +253,21 @@ pub struct StreamPublisher<T: Debug + ZeroCopySend + Copy + 'static> {
 impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
     pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
         let service = topic.service_name(subject);
-        let err = |e: String| IpcError::Service {
-            service: service.clone(),
-            message: e,
-        };
         let publisher = pubsub_service::<T>(node, &service)?
             .publisher_builder()
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|source| IpcError::Publisher {
+                service: service.clone(),
+                source,
+            })?;
         let notifier = event_service(node, &topic.event_service_name(subject))?
             .notifier_builder()
             .default_event_id(EventId::new(SAMPLE_EVENT))
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|source| IpcError::Notifier {
+                service: service.clone(),
+                source,
+            })?;
         Ok(StreamPublisher {
             service,
             publisher,
@@ -173,19 +277,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
 
     /// Sends a copy of `value`; returns how many subscribers received it.
     pub fn send(&self, value: &T) -> Result<usize, IpcError> {
-        let sent = self.publisher.send_copy(*value).map_err(|e| IpcError::Send {
+        let sent = self
+            .publisher
+            .send_copy(*value)
+            .map_err(|source| IpcError::Send {
+                service: self.service.clone(),
+                source,
+            })?;
+        self.notifier.notify().map_err(|source| IpcError::Notify {
             service: self.service.clone(),
-            message: format!("{e:?}"),
-        })?;
-        self.notifier.notify().map_err(|e| IpcError::Send {
-            service: self.service.clone(),
-            message: format!("{e:?}"),
+            source,
         })?;
         Ok(sent)
-    }
-
-    pub fn service(&self) -> &str {
-        &self.service
     }
 }
 
@@ -206,19 +309,21 @@ pub struct Events {
 impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
     pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
         let service = topic.service_name(subject);
-        let err = |e: String| IpcError::Service {
-            service: service.clone(),
-            message: e,
-        };
         let subscriber = pubsub_service::<T>(node, &service)?
             .subscriber_builder()
             .buffer_size(BUFFER_FRAMES)
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|source| IpcError::Subscriber {
+                service: service.clone(),
+                source,
+            })?;
         let listener = event_service(node, &topic.event_service_name(subject))?
             .listener_builder()
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|source| IpcError::Listener {
+                service: service.clone(),
+                source,
+            })?;
         Ok(StreamSubscriber {
             service,
             subscriber,
@@ -244,9 +349,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(*sample)),
             Ok(None) => Ok(None),
-            Err(e) => Err(IpcError::Receive {
+            Err(source) => Err(IpcError::Receive {
                 service: self.service.clone(),
-                message: format!("{e:?}"),
+                source,
             }),
         }
     }

@@ -10,7 +10,7 @@
 pub mod batch;
 pub mod cli;
 pub mod clock;
-pub mod demo;
+pub mod describe;
 pub mod dynamics;
 pub mod evaluate;
 pub mod ingest;
@@ -18,9 +18,7 @@ pub mod ipc;
 pub mod lift;
 pub mod model;
 pub mod pipeline;
-pub mod send;
 pub mod service;
 pub mod session;
 pub mod sim;
 pub mod simulate;
-pub mod subscribe;

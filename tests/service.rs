@@ -210,3 +210,60 @@ fn a_python_client_reads_the_loads() {
         assert!((v[3] - f.named[0]).abs() < 1e-5 && (v[6] - f.l5s1_compression_n).abs() < 1e-2);
     }
 }
+
+/// The service started inside the test process, as a library: a simulator process
+/// feeds it, the test's shutdown future stops it, and its report counts every frame.
+#[test]
+fn the_service_runs_in_process_and_stops_on_request() {
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    let prefix = Prefix::new("inproc");
+    let mut settings = ergostream::ipc::IpcSettings::new(None, Some(&prefix.0)).unwrap();
+    settings.handle_signals = false;
+    let model = Arc::new(ergostream::model::spec::BodySpec::default().build().unwrap());
+    let config = ergostream::service::ServiceConfig {
+        subjects: vec![5],
+        ..Default::default()
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let (shutdown, stopped) = tokio::sync::oneshot::channel::<()>();
+    let stop = Arc::new(AtomicBool::new(false));
+    let service = runtime.spawn(ergostream::service::supervise(
+        settings,
+        model,
+        config,
+        stop.clone(),
+        async move {
+            let _ = stopped.await;
+        },
+    ));
+    // The subject's IMU service exists once its task is subscribing.
+    let imu = iceoryx2::prelude::ServiceName::new(&ergostream_proto::Topic::Imu.service_name(5)).unwrap();
+    let ipc_config = ergostream::ipc::IpcSettings::new(None, Some(&prefix.0))
+        .unwrap()
+        .config;
+    wait_for("the in-process service", Duration::from_secs(20), || {
+        <iceoryx2::prelude::ipc::Service as iceoryx2::service::Service>::does_exist(
+            &imu,
+            &ipc_config,
+            iceoryx2::prelude::MessagingPattern::PublishSubscribe,
+        )
+        .unwrap_or(false)
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let mut sim = simulate(&prefix, 300);
+    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    std::thread::sleep(Duration::from_millis(300));
+    shutdown.send(()).unwrap();
+    let reports = runtime.block_on(service).unwrap().unwrap();
+    assert_eq!(reports.len(), 1);
+    let r = reports[0];
+    assert_eq!((r.subject, r.received, r.rejected), (5, 300, 0));
+    // The first second calibrates; every later frame gives an output.
+    assert_eq!((r.calibrations, r.outputs), (1, 200));
+}

@@ -1,5 +1,10 @@
 //! Command-line interface: argument types and the commands they run.
 
+mod demo;
+mod run;
+mod send;
+mod subscribe;
+
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -31,7 +36,7 @@ pub enum Command {
     Dynamics(crate::batch::DynamicsArgs),
     /// Live demo: simulator (the four paper tasks), service and a console view of the
     /// L5/S1 loads and alerts.
-    Demo(crate::demo::DemoArgs),
+    Demo(demo::DemoArgs),
     /// Run a synthetic 10 kg lift through the Newton-Euler core (exact kinematics) and
     /// report the L5/S1 peaks next to the paper's table 7.
     Lift(crate::lift::LiftArgs),
@@ -39,10 +44,10 @@ pub enum Command {
     Simulate(crate::simulate::SimulateArgs),
     /// Print a topic of one subject (imu, truth, joints, loads, alerts, ...) as it
     /// arrives.
-    Subscribe(crate::subscribe::SubscribeArgs),
+    Subscribe(subscribe::SubscribeArgs),
     /// The service: calibration, joint angles, filtering, Newton-Euler loads and L5/S1
     /// alerts for each subject, live over iceoryx2.
-    Run(crate::service::RunArgs),
+    Run(run::RunArgs),
     /// Record one subject's streams into a session file (.ergo).
     Record(crate::session::record::RecordArgs),
     /// Publish a session file's frames on the live services with their recorded timing.
@@ -56,7 +61,7 @@ pub enum Command {
     /// What a session file holds: header, duration, gaps, dropouts, load changes.
     Inspect(crate::session::inspect::InspectArgs),
     /// Publish a control message (calibrate) or a hand load to the service.
-    Send(crate::send::SendArgs),
+    Send(send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
     Evaluate(crate::evaluate::EvaluateArgs),
 }
@@ -209,16 +214,16 @@ pub fn run(cli: Cli) -> Result<()> {
             }
         },
         Command::Dynamics(args) => crate::batch::run_dynamics(&args),
-        Command::Demo(args) => crate::demo::run_demo(&args),
+        Command::Demo(args) => demo::run(&args),
         Command::Lift(args) => crate::lift::run_lift(&args),
         Command::Simulate(args) => crate::simulate::run(&args),
-        Command::Subscribe(args) => crate::subscribe::run(&args),
-        Command::Run(args) => crate::service::run(&args),
+        Command::Subscribe(args) => subscribe::run(&args),
+        Command::Run(args) => run::run(&args),
         Command::Evaluate(args) => {
             quiet_on_closed_pipe();
             crate::evaluate::run(&args)
         }
-        Command::Send(args) => crate::send::run(&args),
+        Command::Send(args) => send::run(&args),
         Command::Record(args) => crate::session::record::run(&args),
         Command::Replay(args) => crate::session::replay::run(&args),
         Command::Inspect(args) => {

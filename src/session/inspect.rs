@@ -112,7 +112,7 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         println!(
             "    alert {:8.2} s  {}",
             rel(if a.phase == 1 { a.start_ns } else { a.end_ns }),
-            crate::service::describe_alert(a)
+            crate::describe::describe_alert(a)
         );
     }
     if s.alerts.len() > 20 {

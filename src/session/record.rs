@@ -56,40 +56,42 @@ pub fn run(args: &RecordArgs) -> Result<()> {
     let mut frames = 0u64;
     let mut failure: Option<std::io::Error> = None;
     let end = run_stream(&node, &imu, None, |event| {
-        let (StreamEvent::Frame(f) | StreamEvent::History(f)) = event else {
-            return CallbackProgression::Continue;
-        };
-        let mut write = |r: Record| match writer.write(&r) {
-            Ok(()) => true,
-            Err(e) => {
-                failure = Some(e);
-                false
+        Ok::<_, crate::ipc::IpcError>((|| {
+            let (StreamEvent::Frame(f) | StreamEvent::History(f)) = event else {
+                return CallbackProgression::Continue;
+            };
+            let mut write = |r: Record| match writer.write(&r) {
+                Ok(()) => true,
+                Err(e) => {
+                    failure = Some(e);
+                    false
+                }
+            };
+            while let Ok(Some(t)) = truth.receive() {
+                if !write(Record::Truth(Box::new(t))) {
+                    return CallbackProgression::Stop;
+                }
             }
-        };
-        while let Ok(Some(t)) = truth.receive() {
-            if !write(Record::Truth(Box::new(t))) {
+            while let Ok(Some(h)) = hand_load.receive() {
+                if !write(Record::HandLoad(h)) {
+                    return CallbackProgression::Stop;
+                }
+            }
+            while let Ok(Some(a)) = alerts.receive() {
+                if !write(Record::Alert(a)) {
+                    return CallbackProgression::Stop;
+                }
+            }
+            if !write(Record::Imu(Box::new(*f))) {
                 return CallbackProgression::Stop;
             }
-        }
-        while let Ok(Some(h)) = hand_load.receive() {
-            if !write(Record::HandLoad(h)) {
-                return CallbackProgression::Stop;
+            frames += 1;
+            if frames >= count {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
             }
-        }
-        while let Ok(Some(a)) = alerts.receive() {
-            if !write(Record::Alert(a)) {
-                return CallbackProgression::Stop;
-            }
-        }
-        if !write(Record::Imu(Box::new(*f))) {
-            return CallbackProgression::Stop;
-        }
-        frames += 1;
-        if frames >= count {
-            CallbackProgression::Stop
-        } else {
-            CallbackProgression::Continue
-        }
+        })())
     })?;
     // The truth of the last frame arrives just after it.
     let _ = node.wait(std::time::Duration::from_millis(50));

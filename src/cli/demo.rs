@@ -14,10 +14,12 @@ use clap::Args;
 use ergostream_proto::{AlertEvent, LoadFrame, Topic};
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::cli::{BodyArgs, IpcArgs};
+use super::run::{print_reports, termination};
+use super::{BodyArgs, IpcArgs};
+use crate::describe::{describe_alert, describe_loads};
 use crate::ingest::{run_stream, StreamEvent};
 use crate::ipc::{IpcSettings, StreamSubscriber};
-use crate::service::{describe_alert, describe_loads, supervise, ServiceConfig};
+use crate::service::{supervise, ServiceConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
@@ -73,7 +75,7 @@ fn console(settings: &IpcSettings, stop: &AtomicBool, every_s: f64) -> Result<()
     let every_ns = (every_s * 1e9) as u64;
     let mut next_ns = 0u64;
     let mut active: u32 = 0;
-    run_stream(&node, &loads, Some(stop), |event| {
+    run_stream(&node, &loads, Some(stop), |event| -> Result<_> {
         while let Ok(Some(a)) = alerts.receive() {
             if a.phase == 1 {
                 active += 1;
@@ -94,12 +96,12 @@ fn console(settings: &IpcSettings, stop: &AtomicBool, every_s: f64) -> Result<()
             StreamEvent::Lost => println!("  (no loads for 250 ms)"),
             _ => {}
         }
-        CallbackProgression::Continue
+        Ok(CallbackProgression::Continue)
     })?;
     Ok(())
 }
 
-pub fn run_demo(args: &DemoArgs) -> Result<()> {
+pub fn run(args: &DemoArgs) -> Result<()> {
     anyhow::ensure!(
         args.rate.is_finite() && args.rate >= 0.1,
         "--rate {}: must be at least 0.1 lines per second",
@@ -133,17 +135,11 @@ pub fn run_demo(args: &DemoArgs) -> Result<()> {
             let every = 1.0 / args.rate;
             tokio::task::spawn_blocking(move || console(&settings, &stop, every))
         };
-        let reports = supervise(settings, model, config, stop.clone(), duration).await;
+        let reports = supervise(settings, model, config, stop.clone(), termination(duration)).await;
         stop.store(true, Ordering::Relaxed);
         drop(simulator);
         console_task.await.context("console task")??;
-        reports
+        Ok::<_, anyhow::Error>(reports?)
     })?;
-    for r in reports {
-        println!(
-            "subject {}: {} frames received, {} skipped, {} outputs, {} calibrations, {} alert events",
-            r.subject, r.received, r.rejected, r.outputs, r.calibrations, r.alerts
-        );
-    }
-    Ok(())
+    print_reports(&reports, &mut std::io::stdout())
 }

@@ -5,7 +5,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use ergostream_proto::{Control, HandLoad, Topic};
 
-use crate::cli::IpcArgs;
+use super::IpcArgs;
 use crate::clock::monotonic_ns;
 use crate::ipc::StreamPublisher;
 

@@ -10,9 +10,10 @@ use ergostream_proto::{
 };
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::cli::IpcArgs;
+use super::IpcArgs;
 use crate::clock::monotonic_ns;
 use crate::ingest::{run_stream, FrameCheck, StreamEnd, StreamEvent};
+use crate::ipc::IpcError;
 use crate::ipc::StreamSubscriber;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -133,7 +134,7 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
             out,
             "{:>8} {}  flags {:#04x}",
             f.sequence,
-            crate::service::describe_loads(f),
+            crate::describe::describe_loads(f),
             f.flags
         ),
     }
@@ -142,7 +143,7 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
 fn print_alert(out: &mut impl Write, f: &AlertEvent, format: Format) -> std::io::Result<()> {
     match format {
         Format::Jsonl => jsonl(out, f),
-        Format::Table => writeln!(out, "{}", crate::service::describe_alert(f)),
+        Format::Table => writeln!(out, "{}", crate::describe::describe_alert(f)),
     }
 }
 
@@ -239,22 +240,22 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
                                 $stamp(f)
                             );
                         }
-                        return CallbackProgression::Continue;
+                        return Ok(CallbackProgression::Continue);
                     }
                     if fresh && args.latency && latencies.0.len() < latencies.0.capacity() {
                         latencies.0.push(now.saturating_sub($stamp(f)));
                     }
                     if let Err(e) = $print(&mut out, f, args.format) {
                         write_error = Some(e);
-                        return CallbackProgression::Stop;
+                        return Ok(CallbackProgression::Stop);
                     }
                     received += 1;
                     if received >= count {
-                        return CallbackProgression::Stop;
+                        return Ok(CallbackProgression::Stop);
                     }
                 }
             }
-            CallbackProgression::Continue
+            Ok(CallbackProgression::Continue)
         }};
     }
     // Topics without ingest checks.
@@ -262,7 +263,7 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
         ($ty:ty, $print:expr, $stamp:expr) => {{
             let sub = StreamSubscriber::<$ty>::new(&node, topic, subject)?;
             status("subscribed, waiting for frames");
-            run_stream(&node, &sub, None, |ev| {
+            run_stream(&node, &sub, None, |ev| -> Result<_, IpcError> {
                 handle!(ev, $print, $stamp, |_f: &$ty| Ok::<(), String>(()))
             })?
         }};
@@ -271,7 +272,7 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
         Topic::Imu => {
             let sub = StreamSubscriber::<ImuFrame>::new(&node, topic, subject)?;
             status("subscribed, waiting for frames");
-            run_stream(&node, &sub, None, |ev| {
+            run_stream(&node, &sub, None, |ev| -> Result<_, IpcError> {
                 handle!(ev, print_imu, |f: &ImuFrame| f.timestamp_ns, |f: &ImuFrame| {
                     if f.sequence == 0 {
                         check.source_reset();

@@ -1,0 +1,102 @@
+//! `ergostream run`: the service until SIGINT or SIGTERM.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use anyhow::Result;
+use clap::Args;
+
+use super::{BodyArgs, IpcArgs};
+use crate::service::{supervise, ServiceConfig, SubjectReport};
+
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Service configuration (TOML; see deploy/ergostream.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Subject id to serve; repeat for several (overrides the configuration's list).
+    #[arg(long = "subject-id", value_name = "ID")]
+    pub subjects: Vec<u32>,
+    /// Filter: paper, butterworth-fast or sg-gyro (overrides the configuration).
+    #[arg(long)]
+    pub filter: Option<String>,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
+    #[command(flatten)]
+    pub body: BodyArgs,
+}
+
+/// The configuration file, then the command line over it.
+fn resolve(args: &RunArgs) -> Result<ServiceConfig> {
+    let mut config = match &args.config {
+        Some(path) => ServiceConfig::load(path)?,
+        None => ServiceConfig::default(),
+    };
+    if !args.subjects.is_empty() {
+        config.subjects = args.subjects.clone();
+    }
+    if let Some(f) = &args.filter {
+        config.filter = f.clone();
+    }
+    config.validate()?;
+    Ok(config)
+}
+
+pub fn run(args: &RunArgs) -> Result<()> {
+    let config = resolve(args)?;
+    let model = args.body.build()?;
+    let mut settings = args.ipc.settings()?;
+    settings.handle_signals = false;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    eprintln!(
+        "ergostream run: serving subjects {:?} with filter {} (Ctrl-C to stop)",
+        config.subjects, config.filter
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let reports = runtime.block_on(supervise(
+        settings,
+        Arc::new(model),
+        config,
+        stop,
+        termination(None),
+    ))?;
+    print_reports(&reports, &mut std::io::stderr())
+}
+
+/// Per-subject counts at exit.
+pub fn print_reports(reports: &[SubjectReport], out: &mut impl std::io::Write) -> Result<()> {
+    for r in reports {
+        writeln!(
+            out,
+            "subject {}: {} frames received, {} skipped, {} outputs, {} calibrations, {} alert events",
+            r.subject, r.received, r.rejected, r.outputs, r.calibrations, r.alerts
+        )?;
+    }
+    Ok(())
+}
+
+/// Resolves on SIGINT, SIGTERM or after `duration`.
+pub async fn termination(duration: Option<std::time::Duration>) {
+    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::error!("cannot watch SIGTERM: {e}");
+            return;
+        }
+    };
+    let sleep = async {
+        match duration {
+            Some(d) => tokio::time::sleep(d).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => tracing::info!("SIGINT: stopping"),
+        _ = term.recv() => tracing::info!("SIGTERM: stopping"),
+        _ = sleep => {}
+    }
+}

@@ -1,0 +1,121 @@
+//! The service configuration file (`deploy/ergostream.toml`): subjects, filter, limits.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::pipeline::monitor::{Limits, LimitsError};
+use crate::pipeline::{filter_choice, FilterChoice, DEFAULT_FILTER, FILTERS};
+
+/// Why a configuration file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("reading {file}")]
+    Read {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {source}")]
+    Syntax { file: PathBuf, source: toml::de::Error },
+    #[error("{file}: {source}")]
+    Invalid { file: PathBuf, source: InvalidConfig },
+}
+
+/// A configuration value out of range, by key.
+#[derive(Debug, thiserror::Error)]
+pub enum InvalidConfig {
+    #[error("filter: unknown `{0}` (known: {known})", known = FILTERS.map(|f| f.name).join(", "))]
+    Filter(String),
+    #[error("cumulative_period_s: {0}: must be a positive number of seconds")]
+    CumulativePeriod(f64),
+    #[error("{key}: {source}")]
+    Limits { key: String, source: LimitsError },
+    #[error("subject.{0}: subject ids are numbers")]
+    SubjectId(String),
+}
+
+/// The service configuration file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServiceConfig {
+    pub subjects: Vec<u32>,
+    pub filter: String,
+    /// Cumulative load is published this often, s (sensor time).
+    pub cumulative_period_s: f64,
+    /// Limits for every subject...
+    pub limits: Limits,
+    /// ...unless a subject has its own: `[subject.<id>] limits = { ... }`.
+    pub subject: std::collections::BTreeMap<String, SubjectConfig>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubjectConfig {
+    pub limits: Limits,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            subjects: vec![1],
+            filter: DEFAULT_FILTER.into(),
+            cumulative_period_s: 1.0,
+            limits: Limits::default(),
+            subject: Default::default(),
+        }
+    }
+}
+
+impl ServiceConfig {
+    /// Reads and checks a configuration file; errors name the file and the key.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.into(),
+            source,
+        })?;
+        let config: ServiceConfig = toml::from_str(&text).map_err(|source| ConfigError::Syntax {
+            file: path.into(),
+            source,
+        })?;
+        config.validate().map_err(|source| ConfigError::Invalid {
+            file: path.into(),
+            source,
+        })?;
+        Ok(config)
+    }
+
+    /// Checks the values the file format cannot (filter name, periods, limits).
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
+        if filter_choice(&self.filter).is_none() {
+            return Err(InvalidConfig::Filter(self.filter.clone()));
+        }
+        if !(self.cumulative_period_s > 0.0 && self.cumulative_period_s.is_finite()) {
+            return Err(InvalidConfig::CumulativePeriod(self.cumulative_period_s));
+        }
+        self.limits.validate().map_err(|source| InvalidConfig::Limits {
+            key: "limits".into(),
+            source,
+        })?;
+        for (id, s) in &self.subject {
+            id.parse::<u32>()
+                .map_err(|_| InvalidConfig::SubjectId(id.clone()))?;
+            s.limits.validate().map_err(|source| InvalidConfig::Limits {
+                key: format!("subject.{id}.limits"),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The filter the configuration names (checked by [`Self::validate`]).
+    pub fn filter_choice(&self) -> Result<FilterChoice, InvalidConfig> {
+        filter_choice(&self.filter).ok_or_else(|| InvalidConfig::Filter(self.filter.clone()))
+    }
+
+    pub fn limits_for(&self, subject: u32) -> Limits {
+        self.subject
+            .get(&subject.to_string())
+            .map_or(self.limits, |s| s.limits)
+    }
+}

@@ -1,0 +1,292 @@
+//! The service: per subject, one blocking task takes the IMU stream in (ingest
+//! checks), runs the pipeline and publishes joints, loads, alerts and the cumulative
+//! load; it listens to the hand-load and control topics. A tokio runtime supervises the
+//! tasks; the caller decides when to stop (a signal, a timer, a test).
+
+pub mod config;
+pub mod wire;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use ergostream_proto::{
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, Topic,
+};
+use iceoryx2::prelude::CallbackProgression;
+
+pub use config::{ConfigError, InvalidConfig, ServiceConfig, SubjectConfig};
+pub use wire::{alert_event, fill_outputs};
+
+use crate::describe::describe_alert;
+use crate::dynamics::RneaError;
+use crate::ingest::{run_stream, FrameCheck, StreamEvent};
+use crate::ipc::{IpcError, IpcSettings, StreamPublisher, StreamSubscriber};
+use crate::model::Model;
+use crate::pipeline::monitor::Phase;
+use crate::pipeline::{Outcome, PipelineConfig, PipelineError, SubjectPipeline};
+
+/// What one subject's task saw, reported at exit.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SubjectReport {
+    pub subject: u32,
+    pub received: u64,
+    pub rejected: u64,
+    pub outputs: u64,
+    pub alerts: u64,
+    pub calibrations: u64,
+}
+
+/// Publishes and logs the alert events of the pipeline's last step.
+fn publish_alerts(
+    pipeline: &SubjectPipeline,
+    publisher: &StreamPublisher<AlertEvent>,
+    subject: u32,
+    report: &mut SubjectReport,
+) -> Result<(), crate::ipc::IpcError> {
+    for a in pipeline.alerts() {
+        let ev = alert_event(subject, a);
+        report.alerts += 1;
+        if a.phase == Phase::Start {
+            tracing::warn!("{}", describe_alert(&ev));
+        } else {
+            tracing::info!("{}", describe_alert(&ev));
+        }
+        publisher.send(&ev)?;
+    }
+    Ok(())
+}
+
+/// Why one subject's task stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum SubjectError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("setting up the pipeline")]
+    Pipeline(#[from] PipelineError),
+    #[error("Newton-Euler")]
+    Dynamics(#[from] RneaError),
+}
+
+/// Why the service stopped other than by request.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error("configuration")]
+    Config(#[from] InvalidConfig),
+    #[error("subject {subject}")]
+    Subject {
+        subject: u32,
+        #[source]
+        source: SubjectError,
+    },
+    #[error("subject task failed")]
+    Task(#[from] tokio::task::JoinError),
+}
+
+/// Serves one subject until `stop` turns true.
+pub fn serve_subject(
+    settings: &IpcSettings,
+    model: &Model,
+    config: PipelineConfig,
+    cumulative_period_s: f64,
+    subject: u32,
+    stop: &AtomicBool,
+) -> Result<SubjectReport, SubjectError> {
+    let node = settings.node(&format!("ergostream-run-{}-{subject}", std::process::id()))?;
+    let imu = StreamSubscriber::<ImuFrame>::new(&node, Topic::Imu, subject)?;
+    let hand_load = StreamSubscriber::<HandLoad>::new(&node, Topic::HandLoad, subject)?;
+    let control = StreamSubscriber::<Control>::new(&node, Topic::Control, subject)?;
+    let joints_pub = StreamPublisher::<JointFrame>::new(&node, Topic::Joints, subject)?;
+    let loads_pub = StreamPublisher::<LoadFrame>::new(&node, Topic::Loads, subject)?;
+    let alerts_pub = StreamPublisher::<AlertEvent>::new(&node, Topic::Alerts, subject)?;
+    let cumulative_pub = StreamPublisher::<CumulativeLoad>::new(&node, Topic::Cumulative, subject)?;
+    let mut pipeline = SubjectPipeline::new(model, config)?;
+    let mut check = FrameCheck::default();
+    let mut joints = JointFrame::default();
+    let mut loads = LoadFrame::default();
+    let mut report = SubjectReport {
+        subject,
+        ..Default::default()
+    };
+    let period_ns = (cumulative_period_s * 1e9) as u64;
+    let mut next_cumulative_ns = 0u64;
+    let mut waiting_logged = false;
+    tracing::info!(
+        subject,
+        filter = config.filter.name,
+        "serving; waiting for a still N-pose to calibrate"
+    );
+    let end = run_stream(&node, &imu, Some(stop), |event| -> Result<_, SubjectError> {
+        let frame = match event {
+            StreamEvent::Frame(f) | StreamEvent::History(f) => f,
+            StreamEvent::Live => {
+                tracing::info!(subject, "IMU source live");
+                return Ok(CallbackProgression::Continue);
+            }
+            StreamEvent::Lost | StreamEvent::Died => {
+                if matches!(event, StreamEvent::Died) {
+                    tracing::warn!(subject, "IMU source died");
+                    check.source_reset();
+                } else {
+                    tracing::warn!(subject, "IMU source lost (no frame for 250 ms)");
+                }
+                pipeline.source_reset();
+                publish_alerts(&pipeline, &alerts_pub, subject, &mut report)?;
+                return Ok(CallbackProgression::Continue);
+            }
+        };
+        report.received += 1;
+        // Side channels first: their messages are stamped in sensor time.
+        while let Ok(Some(h)) = hand_load.receive() {
+            if h.kg.is_finite() && h.kg >= 0.0 {
+                pipeline.set_hand_load(h.timestamp_ns, h.kg);
+            } else {
+                tracing::warn!(subject, kg = h.kg, "hand load ignored: not a non-negative mass");
+            }
+        }
+        while let Ok(Some(c)) = control.receive() {
+            if c.command == Control::CALIBRATE {
+                tracing::info!(subject, "calibration requested: hold the N-pose");
+                pipeline.request_calibration();
+            } else {
+                tracing::warn!(subject, command = c.command, "unknown control command ignored");
+            }
+        }
+        if frame.sequence == 0 {
+            check.source_reset();
+            pipeline.source_reset();
+            publish_alerts(&pipeline, &alerts_pub, subject, &mut report)?;
+        }
+        if let Err(reason) = check.check(frame) {
+            report.rejected += 1;
+            if report.rejected <= 5 || report.rejected.is_multiple_of(100) {
+                tracing::warn!(subject, sequence = frame.sequence, "frame skipped: {reason}");
+            }
+            return Ok(CallbackProgression::Continue);
+        }
+        match pipeline.process(model, frame)? {
+            Outcome::WaitingForNPose(..) => {
+                if !waiting_logged {
+                    tracing::info!(subject, "not calibrated yet: waiting for a still N-pose");
+                    waiting_logged = true;
+                }
+            }
+            Outcome::Calibrated { heading_rad } => {
+                report.calibrations += 1;
+                tracing::info!(
+                    subject,
+                    heading_deg = heading_rad.to_degrees(),
+                    "calibrated from the N-pose"
+                );
+            }
+            outcome => {
+                match outcome {
+                    Outcome::Recalibrated { heading_rad } => {
+                        report.calibrations += 1;
+                        tracing::info!(
+                            subject,
+                            heading_deg = heading_rad.to_degrees(),
+                            "calibrated again"
+                        );
+                    }
+                    Outcome::RecalibrationRefused { max_angle_rad } => tracing::warn!(
+                        subject,
+                        max_angle_deg = max_angle_rad.to_degrees(),
+                        "still, but not in the N-pose: calibration keeps waiting"
+                    ),
+                    _ => {}
+                }
+                fill_outputs(&pipeline, frame, &mut joints, &mut loads);
+                joints_pub.send(&joints)?;
+                loads_pub.send(&loads)?;
+                report.outputs += 1;
+                publish_alerts(&pipeline, &alerts_pub, subject, &mut report)?;
+                if pipeline.estimate_time_ns >= next_cumulative_ns {
+                    next_cumulative_ns = pipeline.estimate_time_ns.saturating_add(period_ns);
+                    let c = pipeline.monitor.cumulative;
+                    let msg = CumulativeLoad {
+                        timestamp_ns: pipeline.estimate_time_ns,
+                        frames: c.frames,
+                        lifts: c.lifts,
+                        subject_id: subject,
+                        reserved: 0,
+                        extension_impulse_nms: c.extension_impulse_nms,
+                        seconds_above_warning: c.seconds_above_warning,
+                        peak_compression_n: c.peak_compression_n,
+                        peak_extension_nm: c.peak_extension_nm,
+                    };
+                    cumulative_pub.send(&msg)?;
+                }
+            }
+        }
+        Ok(CallbackProgression::Continue)
+    })?;
+    tracing::info!(subject, ?end, "stopped");
+    Ok(report)
+}
+
+/// Starts one blocking task per subject and waits for them. `shutdown` resolving (a
+/// signal, a timer, a test's request) sets `stop`, and so does one subject failing: the
+/// others stop at once and the first failure is returned.
+pub async fn supervise(
+    settings: IpcSettings,
+    model: Arc<Model>,
+    config: ServiceConfig,
+    stop: Arc<AtomicBool>,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<Vec<SubjectReport>, ServiceError> {
+    config.validate()?;
+    let filter = config.filter_choice()?;
+    let mut tasks = tokio::task::JoinSet::new();
+    for &subject in &config.subjects {
+        let pipeline = PipelineConfig {
+            filter,
+            limits: config.limits_for(subject),
+            ..PipelineConfig::default()
+        };
+        let (settings, model, stop) = (settings.clone(), model.clone(), stop.clone());
+        let period = config.cumulative_period_s;
+        tasks.spawn_blocking(move || {
+            serve_subject(&settings, &model, pipeline, period, subject, &stop)
+                .map_err(|source| ServiceError::Subject { subject, source })
+        });
+    }
+    tracing::info!(
+        subjects = ?config.subjects,
+        filter = config.filter,
+        "serving"
+    );
+    let watcher = {
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            shutdown.await;
+            stop.store(true, Ordering::Relaxed);
+        })
+    };
+    let mut reports = Vec::new();
+    let mut first_error = None;
+    // In completion order: one subject failing stops the others at once.
+    while let Some(done) = tasks.join_next().await {
+        let failed = match done {
+            Ok(Ok(r)) => {
+                reports.push(r);
+                None
+            }
+            Ok(Err(e)) => Some(e),
+            Err(e) => Some(ServiceError::Task(e)),
+        };
+        if let Some(e) = failed {
+            tracing::error!(
+                "{}; stopping the other subjects",
+                crate::describe::error_chain(&e)
+            );
+            stop.store(true, Ordering::Relaxed);
+            first_error.get_or_insert(e);
+        }
+    }
+    reports.sort_by_key(|r| r.subject);
+    watcher.abort();
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(reports),
+    }
+}
