@@ -19,7 +19,8 @@ use crate::pipeline::loads::L5S1Outputs;
 use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
 use crate::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline, DEFAULT_FILTER, FILTERS};
 use crate::sim::suit::Noise;
-use crate::simulate::{NoiseArg, Session, SimConfig};
+use crate::cli::simulate::NoiseArg;
+use crate::simulate::{Session, SimConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct EvaluateArgs {
@@ -122,10 +123,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
         let names: Vec<&str> = FILTERS.iter().map(|f| f.name).collect();
         bail!("unknown filter `{}` (known: {})", args.filter, names.join(", "));
     };
-    let noise = match args.noise {
-        NoiseArg::None => Noise::None,
-        NoiseArg::Typical => Noise::Typical,
-    };
+    let noise: Noise = args.noise.noise();
     let sim_args = SimConfig::offline(&args.task, noise, args.seed, args.body.spec()?);
     let mut session = Session::new(&sim_args)?;
     for l in &mut session.movement.loads {

@@ -1,98 +1,24 @@
-//! `ergostream simulate`: suits on simulated workers, published over iceoryx2 at
-//! 100 Hz on absolute deadlines, with ground truth on the truth topic.
+//! The simulator: suits on simulated workers ([`Session`], deterministic), published
+//! over iceoryx2 at 100 Hz on absolute deadlines with ground truth on the truth topic
+//! ([`publish`]), or written to a session file ([`write_session`]).
 
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
 use ergostream_proto::{HandLoad, ImuFrame, Topic, TruthFrame, N_JOINT_VARIABLES, N_NAMED_OUTPUTS};
 use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::prelude::{ipc, Node};
 use rand::{Rng, SeedableRng};
 
-use crate::cli::{BodyArgs, IpcArgs};
 use crate::clock::monotonic_ns;
 use crate::dynamics::{forward_kinematics, rnea, Data, Pose, RneaError, State};
-use crate::ipc::StreamPublisher;
+use crate::ipc::{IpcError, StreamPublisher};
 use crate::model::spec::{BodyError, BodySpec};
 use crate::model::Model;
 use crate::sim::suit::{Noise, Suit};
 use crate::sim::tasks;
 use crate::sim::Movement;
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum NoiseArg {
-    None,
-    Typical,
-}
-
-#[derive(Debug, Clone, Args)]
-pub struct SimulateArgs {
-    /// Movement: squat-symmetric-close, stoop-symmetric-far, squat-asymmetric-close,
-    /// stoop-asymmetric-close, stand, random. Repeats until stopped.
-    #[arg(long, default_value = "squat-symmetric-close")]
-    pub task: String,
-    /// Number of workers; subject ids run from --first-subject.
-    #[arg(long, default_value_t = 1)]
-    pub subjects: u32,
-    #[arg(long, default_value_t = 1)]
-    pub first_subject: u32,
-    /// Stop after this many frames per subject (default: run until Ctrl-C).
-    #[arg(long)]
-    pub count: Option<u64>,
-    /// Stop after this many seconds of simulated time.
-    #[arg(long)]
-    pub duration: Option<f64>,
-    /// Simulated seconds per wall-clock second.
-    #[arg(long, default_value_t = 1.0)]
-    pub speed: f64,
-    /// As fast as possible (no pacing).
-    #[arg(long)]
-    pub fast: bool,
-    #[arg(long, value_enum, default_value = "typical")]
-    pub noise: NoiseArg,
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Still N-pose before each repetition of a task, s.
-    #[arg(long, default_value_t = 2.0)]
-    pub lead_in: f64,
-    /// Frame rate, Hz.
-    #[arg(long, default_value_t = 100.0)]
-    pub rate_hz: f64,
-    /// Stamp frames with the moment they are sent instead of their deadline (for
-    /// measuring the IPC latency alone).
-    #[arg(long)]
-    pub stamp_at_send: bool,
-    /// Write the session to this file (`.ergo`: IMU frames, truth, hand-load changes)
-    /// instead of publishing it; needs --count or --duration, one subject.
-    #[arg(long, value_name = "FILE")]
-    pub out: Option<std::path::PathBuf>,
-    /// With --out: keep the truth of every N-th frame only (smaller files).
-    #[arg(long, default_value_t = 1, requires = "out")]
-    pub truth_every: u64,
-    #[command(flatten)]
-    pub ipc: IpcArgs,
-    #[command(flatten)]
-    pub body: BodyArgs,
-}
-
-impl SimulateArgs {
-    /// The library's description of what to simulate.
-    pub fn sim_config(&self) -> Result<SimConfig> {
-        Ok(SimConfig {
-            task: self.task.clone(),
-            subjects: self.subjects,
-            first_subject: self.first_subject,
-            noise: match self.noise {
-                NoiseArg::None => Noise::None,
-                NoiseArg::Typical => Noise::Typical,
-            },
-            seed: self.seed,
-            lead_in_s: self.lead_in,
-            rate_hz: self.rate_hz,
-            body: self.body.spec()?,
-        })
-    }
-}
 
 /// What to simulate: the movement, the workers and their suits.
 #[derive(Debug, Clone, PartialEq)]
@@ -226,29 +152,59 @@ impl Session {
     }
 }
 
-/// Writes a simulated session to `path` (sensor time from 1 s, nominal spacing).
-fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Result<()> {
+/// Why a simulated session could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("a session file holds one subject; {0} asked for")]
+    Subjects(u32),
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error("writing {file}")]
+    Io {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// What a written session holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Written {
+    pub frames: u64,
+    pub records: u64,
+    pub bytes: u64,
+}
+
+/// Writes `frames` frames of a simulated session to `path` (sensor time from 1 s,
+/// nominal spacing), with the truth of every `truth_every`-th frame.
+pub fn write_session(config: &SimConfig, path: &Path, frames: u64, truth_every: u64) -> Result<Written, WriteError> {
     use crate::session::format::{Header, Record, SessionWriter};
-    if args.subjects != 1 {
-        bail!("--out writes one subject's session; drop --subjects");
+    if config.subjects != 1 {
+        return Err(WriteError::Subjects(config.subjects));
     }
-    let mut session = Session::new(&args.sim_config()?)?;
-    let profile = args.body.profile();
+    let mut session = Session::new(config)?;
     let source = format!(
-        "ergostream simulate --task {} --noise {:?} --seed {}",
-        args.task, args.noise, args.seed
+        "ergostream simulate --task {} --noise {} --seed {}",
+        config.task,
+        config.noise.name(),
+        config.seed
     )
     .to_lowercase();
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let io = |source: std::io::Error| WriteError::Io {
+        file: path.into(),
+        source,
+    };
+    let file = std::fs::File::create(path).map_err(io)?;
     let mut w = SessionWriter::new(
         std::io::BufWriter::new(file),
-        &Header::new(args.first_subject, &profile, &source, args.rate_hz),
-    )?;
+        &Header::new(config.first_subject, &config.body.profile(), &source, config.rate_hz),
+    )
+    .map_err(io)?;
     let period_ns = (session.period_s * 1e9).round() as u64;
     let mut last_load = f64::NAN;
     for k in 0..frames {
         let t_ns = 1_000_000_000 + k * period_ns;
-        let (frame, truth) = session.step(0, k, t_ns)?;
+        let (frame, truth) = session.step(0, k, t_ns).map_err(SimError::from)?;
         let truth = *truth;
         if truth.hand_load_kg != last_load {
             last_load = truth.hand_load_kg;
@@ -257,96 +213,105 @@ fn write_file(args: &SimulateArgs, path: &std::path::Path, frames: u64) -> Resul
                 subject_id: truth.subject_id,
                 reserved: 0,
                 kg: last_load,
-            }))?;
+            }))
+            .map_err(io)?;
         }
         if let Some(f) = frame {
-            w.write(&Record::Imu(Box::new(f)))?;
+            w.write(&Record::Imu(Box::new(f))).map_err(io)?;
         }
-        if k.is_multiple_of(args.truth_every.max(1)) {
-            w.write(&Record::Truth(Box::new(truth)))?;
+        if k.is_multiple_of(truth_every.max(1)) {
+            w.write(&Record::Truth(Box::new(truth))).map_err(io)?;
         }
     }
-    w.flush()?;
-    eprintln!(
-        "{}: {frames} frames, {} records, {} bytes",
-        path.display(),
-        w.records,
-        w.bytes
-    );
-    Ok(())
+    w.flush().map_err(io)?;
+    Ok(Written {
+        frames,
+        records: w.records,
+        bytes: w.bytes,
+    })
 }
 
-pub fn run(args: &SimulateArgs) -> Result<()> {
-    if let Some(path) = &args.out {
-        let frames = match (args.count, args.duration) {
-            (Some(c), Some(d)) => c.min((d * args.rate_hz).round() as u64),
-            (Some(c), None) => c,
-            (None, Some(d)) => (d * args.rate_hz).round() as u64,
-            (None, None) => bail!("--out needs --count or --duration"),
-        };
-        return write_file(args, path, frames);
+/// How frames are paced when published.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pacing {
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+    /// As fast as possible (no pacing).
+    pub fast: bool,
+    /// Stamp frames with the moment they are sent instead of their deadline.
+    pub stamp_at_send: bool,
+    /// Frames per subject; `u64::MAX`: until stopped.
+    pub frames: u64,
+}
+
+/// Why publishing stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum PublishError {
+    #[error("speed {0}: must be a positive number")]
+    Speed(f64),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Dynamics(#[from] RneaError),
+}
+
+/// What publishing did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Published {
+    /// Frames per subject.
+    pub frames: u64,
+    /// Frames that started more than one period after their deadline.
+    pub late: u64,
+    pub wall_s: f64,
+    /// Time spent computing and sending, per subject-frame, s.
+    pub work_per_subject_frame_s: f64,
+}
+
+/// Publishes the session's workers (IMU frames, truth, the true hand load when it
+/// changes) on `node` on absolute deadlines, until `pacing.frames`, SIGINT/SIGTERM
+/// (the node's signal handling) or `stop`.
+pub fn publish(
+    node: &Node<ipc::Service>,
+    session: &mut Session,
+    pacing: Pacing,
+    stop: &AtomicBool,
+) -> Result<Published, PublishError> {
+    if !(pacing.speed > 0.0 && pacing.speed.is_finite()) {
+        return Err(PublishError::Speed(pacing.speed));
     }
-    if !(args.speed > 0.0) {
-        bail!("--speed must be positive");
-    }
-    let mut session = Session::new(&args.sim_config()?)?;
-    let settings = args.ipc.settings()?;
-    let node = settings.node(&format!("ergostream-simulate-{}", std::process::id()))?;
     let mut publishers = Vec::new();
     for w in &session.workers {
         publishers.push((
-            StreamPublisher::<ImuFrame>::new(&node, Topic::Imu, w.id)?,
-            StreamPublisher::<TruthFrame>::new(&node, Topic::Truth, w.id)?,
-            StreamPublisher::<HandLoad>::new(&node, Topic::HandLoad, w.id)?,
+            StreamPublisher::<ImuFrame>::new(node, Topic::Imu, w.id)?,
+            StreamPublisher::<TruthFrame>::new(node, Topic::Truth, w.id)?,
+            StreamPublisher::<HandLoad>::new(node, Topic::HandLoad, w.id)?,
         ));
     }
-    let movement = &session.movement;
-    tracing::info!(task = movement.name, subjects = args.subjects, "simulating");
-    eprintln!(
-        "simulating {} ({:.1} s per repetition) for subjects {}..={} at {} Hz{}",
-        movement.name,
-        movement.duration_s(),
-        args.first_subject,
-        args.first_subject + args.subjects - 1,
-        args.rate_hz,
-        if args.fast {
-            ", as fast as possible".to_string()
-        } else {
-            format!(", {}x real time", args.speed)
-        }
-    );
     let period_s = session.period_s;
-    let last = match (args.count, args.duration) {
-        (Some(c), Some(d)) => c.min((d * args.rate_hz).round() as u64),
-        (Some(c), None) => c,
-        (None, Some(d)) => (d * args.rate_hz).round() as u64,
-        (None, None) => u64::MAX,
-    };
     let clock0 = monotonic_ns();
     let wall0 = Instant::now();
     let mut busy = Duration::ZERO;
     let mut k: u64 = 0;
-    // Frames that started more than one period after their deadline.
     let mut late: u64 = 0;
     let mut last_load = vec![0.0; publishers.len()];
-    while k < last {
+    while k < pacing.frames && !stop.load(Ordering::Relaxed) {
         let t = k as f64 * period_s;
-        if !args.fast {
-            let deadline = wall0 + Duration::from_secs_f64(t / args.speed);
+        if !pacing.fast {
+            let deadline = wall0 + Duration::from_secs_f64(t / pacing.speed);
             let now = Instant::now();
             if deadline > now {
-                if wait(&node, deadline - now) {
+                if wait(node, deadline - now) {
                     break;
                 }
-            } else if now - deadline > Duration::from_secs_f64(period_s / args.speed) {
+            } else if now - deadline > Duration::from_secs_f64(period_s / pacing.speed) {
                 late += 1;
             }
-        } else if k.is_multiple_of(1000) && wait(&node, Duration::ZERO) {
+        } else if k.is_multiple_of(1000) && wait(node, Duration::ZERO) {
             break;
         }
         let started = Instant::now();
         // Sensor time: the host's monotonic clock at this frame's deadline.
-        let t_ns = clock0 + (t / args.speed * 1e9) as u64;
+        let t_ns = clock0 + (t / pacing.speed * 1e9) as u64;
         for (i, (imu, truth_pub, load_pub)) in publishers.iter().enumerate() {
             let (frame, truth) = session.step(i, k, t_ns)?;
             // The true load, as a scale would report it, whenever it changes.
@@ -360,7 +325,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
                 })?;
             }
             if let Some(mut frame) = frame {
-                if args.stamp_at_send {
+                if pacing.stamp_at_send {
                     frame.timestamp_ns = monotonic_ns();
                 }
                 imu.send(&frame)?;
@@ -370,20 +335,16 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         busy += started.elapsed();
         k += 1;
     }
-    let wall = wall0.elapsed().as_secs_f64();
-    let per = busy.as_secs_f64() / (k.max(1) as f64 * args.subjects as f64);
-    eprintln!(
-        "published {k} frames per subject for {} subjects in {wall:.2} s ({late} frames more than a period late); {:.2} us of work per subject-frame ({:.0} subjects per core at {} Hz)",
-        args.subjects,
-        per * 1e6,
-        1.0 / (per * args.rate_hz),
-        args.rate_hz
-    );
-    Ok(())
+    Ok(Published {
+        frames: k,
+        late,
+        wall_s: wall0.elapsed().as_secs_f64(),
+        work_per_subject_frame_s: busy.as_secs_f64() / (k.max(1) as f64 * publishers.len().max(1) as f64),
+    })
 }
 
 /// Sleeps on the node (which wakes on SIGINT/SIGTERM); true when asked to stop.
-fn wait(node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>, d: Duration) -> bool {
+fn wait(node: &Node<ipc::Service>, d: Duration) -> bool {
     // Both failures (Interrupt, TerminationRequest) mean a signal arrived.
     let stop: Result<(), NodeWaitFailure> = node.wait(d);
     stop.is_err()

@@ -6,7 +6,8 @@ use ergostream::ingest::{FrameCheck, Rejection};
 use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
 use ergostream::sim::suit::Noise;
-use ergostream::simulate::{NoiseArg, Session, SimConfig};
+use ergostream::cli::simulate::NoiseArg;
+use ergostream::simulate::{Session, SimConfig};
 use ergostream_proto::{flags, ImuFrame, SensorSite};
 
 fn body() -> ergostream::cli::BodyArgs {

@@ -3,6 +3,7 @@
 mod demo;
 mod run;
 mod send;
+pub mod simulate;
 mod subscribe;
 
 use std::io::Write;
@@ -41,7 +42,7 @@ pub enum Command {
     /// report the L5/S1 peaks next to the paper's table 7.
     Lift(crate::lift::LiftArgs),
     /// Simulate 16-IMU suits on workers and publish them over iceoryx2.
-    Simulate(crate::simulate::SimulateArgs),
+    Simulate(simulate::SimulateArgs),
     /// Print a topic of one subject (imu, truth, joints, loads, alerts, ...) as it
     /// arrives.
     Subscribe(subscribe::SubscribeArgs),
@@ -216,7 +217,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Dynamics(args) => crate::batch::run_dynamics(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Lift(args) => crate::lift::run_lift(&args),
-        Command::Simulate(args) => crate::simulate::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
         Command::Subscribe(args) => subscribe::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Evaluate(args) => {
