@@ -11,28 +11,9 @@
 //! model's named outputs `<joint>_<component>` (N m).
 
 use std::io::{Read, Write};
-use std::path::PathBuf;
 
-use crate::cli::BodyArgs;
 use crate::dynamics::{rnea, BaseMotion, Data, State};
 use crate::model::Model;
-use anyhow::{bail, Context, Result};
-use clap::Args;
-
-#[derive(Debug, Clone, Args)]
-pub struct DynamicsArgs {
-    /// Joint states CSV.
-    #[arg(long, short)]
-    pub input: PathBuf,
-    /// Joint loads CSV to write.
-    #[arg(long, short)]
-    pub output: PathBuf,
-    #[command(flatten)]
-    pub body: BodyArgs,
-    /// Mass carried in the hands, kg, where the input has no `load_kg` column.
-    #[arg(long, default_value_t = 0.0)]
-    pub load_kg: f64,
-}
 
 /// What one input column feeds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -269,40 +250,6 @@ pub fn run(
     }
     writer.flush()?;
     Ok(report)
-}
-
-pub fn run_dynamics(args: &DynamicsArgs) -> Result<()> {
-    if !(args.load_kg.is_finite() && args.load_kg >= 0.0) {
-        bail!("--load-kg {}: must be a non-negative number of kg", args.load_kg);
-    }
-    let model = args.body.build()?;
-    let file = args.input.display().to_string();
-    let input = std::fs::File::open(&args.input).with_context(|| format!("opening {file}"))?;
-    let output =
-        std::fs::File::create(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
-    let report = run(
-        &model,
-        std::io::BufReader::new(input),
-        std::io::BufWriter::new(output),
-        args.load_kg,
-        &file,
-    )?;
-    for e in &report.skipped {
-        if e.column.is_empty() {
-            eprintln!("{file}:{}: skipped: {}", e.line, e.message);
-        } else {
-            eprintln!("{file}:{}: column `{}`: skipped: {}", e.line, e.column, e.message);
-        }
-    }
-    eprintln!(
-        "{} rows written to {}",
-        report.rows_written,
-        args.output.display()
-    );
-    if !report.skipped.is_empty() {
-        bail!("{} bad rows skipped (listed above)", report.skipped.len());
-    }
-    Ok(())
 }
 
 /// Writes states in the input format `run` reads (time, q/qd/qdd per variable frame,

@@ -12,6 +12,7 @@ use clap::Args;
 use ergostream_proto::N_JOINT_VARIABLES;
 use serde::Serialize;
 
+use crate::cli::simulate::NoiseArg;
 use crate::cli::BodyArgs;
 use crate::dynamics::{rnea, Data, State};
 use crate::ingest::FrameCheck;
@@ -19,7 +20,6 @@ use crate::pipeline::loads::L5S1Outputs;
 use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
 use crate::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline, DEFAULT_FILTER, FILTERS};
 use crate::sim::suit::Noise;
-use crate::cli::simulate::NoiseArg;
 use crate::simulate::{Session, SimConfig};
 
 #[derive(Debug, Clone, Args)]

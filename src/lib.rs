@@ -15,7 +15,6 @@ pub mod dynamics;
 pub mod evaluate;
 pub mod ingest;
 pub mod ipc;
-pub mod lift;
 pub mod model;
 pub mod pipeline;
 pub mod service;

@@ -177,7 +177,12 @@ pub struct Written {
 
 /// Writes `frames` frames of a simulated session to `path` (sensor time from 1 s,
 /// nominal spacing), with the truth of every `truth_every`-th frame.
-pub fn write_session(config: &SimConfig, path: &Path, frames: u64, truth_every: u64) -> Result<Written, WriteError> {
+pub fn write_session(
+    config: &SimConfig,
+    path: &Path,
+    frames: u64,
+    truth_every: u64,
+) -> Result<Written, WriteError> {
     use crate::session::format::{Header, Record, SessionWriter};
     if config.subjects != 1 {
         return Err(WriteError::Subjects(config.subjects));
@@ -197,7 +202,12 @@ pub fn write_session(config: &SimConfig, path: &Path, frames: u64, truth_every: 
     let file = std::fs::File::create(path).map_err(io)?;
     let mut w = SessionWriter::new(
         std::io::BufWriter::new(file),
-        &Header::new(config.first_subject, &config.body.profile(), &source, config.rate_hz),
+        &Header::new(
+            config.first_subject,
+            &config.body.profile(),
+            &source,
+            config.rate_hz,
+        ),
     )
     .map_err(io)?;
     let period_ns = (session.period_s * 1e9).round() as u64;

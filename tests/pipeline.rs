@@ -1,12 +1,12 @@
 //! The live pipeline in one process: accuracy against the simulator's truth, alerts,
 //! bad input, re-calibration.
 
+use ergostream::cli::simulate::NoiseArg;
 use ergostream::evaluate::{evaluate, EvaluateArgs};
 use ergostream::ingest::{FrameCheck, Rejection};
 use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
 use ergostream::sim::suit::Noise;
-use ergostream::cli::simulate::NoiseArg;
 use ergostream::simulate::{Session, SimConfig};
 use ergostream_proto::{flags, ImuFrame, SensorSite};
 

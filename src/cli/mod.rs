@@ -1,19 +1,21 @@
 //! Command-line interface: argument types and the commands they run.
 
 mod demo;
+mod dynamics;
+mod lift;
+mod model;
 mod run;
 mod send;
 pub mod simulate;
 mod subscribe;
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::model::spec::{BodySpec, SubjectSpec};
-use crate::model::{inertia, urdf, Model, Sex};
+use crate::model::{Model, Sex};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -31,16 +33,16 @@ pub enum Command {
     /// Inspect or export the body model.
     Model {
         #[command(subcommand)]
-        command: ModelCommand,
+        command: model::ModelCommand,
     },
     /// Batch inverse dynamics: joint states CSV in, joint loads CSV out.
-    Dynamics(crate::batch::DynamicsArgs),
+    Dynamics(dynamics::DynamicsArgs),
     /// Live demo: simulator (the four paper tasks), service and a console view of the
     /// L5/S1 loads and alerts.
     Demo(demo::DemoArgs),
     /// Run a synthetic 10 kg lift through the Newton-Euler core (exact kinematics) and
     /// report the L5/S1 peaks next to the paper's table 7.
-    Lift(crate::lift::LiftArgs),
+    Lift(lift::LiftArgs),
     /// Simulate 16-IMU suits on workers and publish them over iceoryx2.
     Simulate(simulate::SimulateArgs),
     /// Print a topic of one subject (imu, truth, joints, loads, alerts, ...) as it
@@ -86,31 +88,6 @@ impl IpcArgs {
             self.prefix.as_deref(),
         )?)
     }
-}
-
-#[derive(Debug, Subcommand)]
-pub enum ModelCommand {
-    /// Frames, segments, masses and named joints.
-    Show {
-        #[command(flatten)]
-        body: BodyArgs,
-    },
-    /// Write the model as URDF or as a model file.
-    Export {
-        #[command(flatten)]
-        body: BodyArgs,
-        #[arg(long, value_enum)]
-        format: ExportFormat,
-        /// Output file (default: standard output).
-        #[arg(long, short)]
-        output: Option<PathBuf>,
-    },
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum ExportFormat {
-    Urdf,
-    Toml,
 }
 
 /// Which body: a model file or preset, and the subject to fit it to.
@@ -198,25 +175,10 @@ impl BodyArgs {
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Model { command } => match command {
-            ModelCommand::Show { body } => show(&body.build()?, &mut std::io::stdout().lock()),
-            ModelCommand::Export { body, format, output } => {
-                let model = body.build()?;
-                let text = match format {
-                    ExportFormat::Urdf => urdf::to_urdf(&model),
-                    ExportFormat::Toml => model.file.to_toml(),
-                };
-                match output {
-                    Some(path) => {
-                        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
-                    }
-                    None => Ok(std::io::stdout().lock().write_all(text.as_bytes())?),
-                }
-            }
-        },
-        Command::Dynamics(args) => crate::batch::run_dynamics(&args),
+        Command::Model { command } => model::run(command),
+        Command::Dynamics(args) => dynamics::run(&args),
         Command::Demo(args) => demo::run(&args),
-        Command::Lift(args) => crate::lift::run_lift(&args),
+        Command::Lift(args) => lift::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Subscribe(args) => subscribe::run(&args),
         Command::Run(args) => run::run(&args),
@@ -247,117 +209,4 @@ fn quiet_on_closed_pipe() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-}
-
-fn show(model: &Model, out: &mut impl Write) -> Result<()> {
-    writeln!(
-        out,
-        "model {} ({} frames, {} joint variables)",
-        model.name,
-        model.n_frames(),
-        model.nv()
-    )?;
-    if let Some(s) = &model.file.subject {
-        writeln!(
-            out,
-            "subject {}: {:.3} m, {:.2} kg, {}{}",
-            s.name,
-            s.stature_m,
-            s.mass_kg,
-            s.sex,
-            s.age_years.map(|a| format!(", {a} years")).unwrap_or_default()
-        )?;
-    }
-    writeln!(
-        out,
-        "\nframes (modified DH: Rx(alpha) Dx(a) Rz(theta_offset + q) Dz(d); m, rad)"
-    )?;
-    writeln!(
-        out,
-        "{:>3} {:>6}  {:<22} {:>9} {:>8} {:>9} {:>8}  variable (+ means)",
-        "id", "parent", "name", "alpha", "a", "theta0", "d"
-    )?;
-    let lengths = model.file.length_map();
-    for f in &model.file.frames {
-        let ev = |s: &crate::model::Scalar| s.eval(&lengths).unwrap_or(f64::NAN);
-        writeln!(
-            out,
-            "{:>3} {:>6}  {:<22} {:>9.4} {:>8.4} {:>9.4} {:>8.4}  {}",
-            f.id,
-            f.parent,
-            f.name,
-            ev(&f.alpha),
-            ev(&f.a),
-            ev(&f.theta_offset),
-            ev(&f.d),
-            f.q.as_ref().map_or("fixed".to_string(), |q| format!(
-                "q: {} (+ {})",
-                q.motion, q.positive
-            ))
-        )?;
-    }
-    writeln!(
-        out,
-        "\nsegments (centre of mass in the segment's frame, m; principal moments about it, kg m^2)"
-    )?;
-    writeln!(
-        out,
-        "{:<16} {:>5} {:>8}  {:>27}  {:>30}",
-        "name", "frame", "mass kg", "com", "principal moments"
-    )?;
-    for s in &model.segments {
-        let (moments, _) = inertia::principal(&s.inertia_com);
-        writeln!(
-            out,
-            "{:<16} {:>5} {:>8.3}  ({:>7.4}, {:>7.4}, {:>7.4})  ({:.5}, {:.5}, {:.5})",
-            s.name, s.frame, s.mass, s.com.x, s.com.y, s.com.z, moments.x, moments.y, moments.z
-        )?;
-    }
-    let total = model.total_mass();
-    write!(out, "total mass {total:.3} kg")?;
-    if let Some(s) = &model.file.subject {
-        let diff = total - s.mass_kg;
-        if diff.abs() > 1e-9 {
-            write!(out, " ({diff:+.3} kg against the subject's {:.2} kg", s.mass_kg)?;
-            if s.name == "paper" {
-                write!(out, ": the paper's table 3 applies its ratios to 80 kg")?;
-            }
-            write!(out, ")")?;
-        } else {
-            write!(out, " (= body mass)")?;
-        }
-    }
-    writeln!(out)?;
-    writeln!(
-        out,
-        "\njoints (outputs in N m; `valid` says when the loads are physically meaningful)"
-    )?;
-    for (ji, j) in model.joints.iter().enumerate() {
-        writeln!(
-            out,
-            "{:<15} frames {:<14} valid: {}",
-            j.name,
-            format!("{:?}", j.frames),
-            j.valid
-        )?;
-        for o in model.outputs.iter().filter(|o| o.joint == ji) {
-            writeln!(
-                out,
-                "    {:<32} = {}n{}.{}   + = {}",
-                o.name,
-                if o.sign < 0.0 { "-" } else { " " },
-                o.frame,
-                ["x", "y", "z"][o.axis],
-                o.positive
-            )?;
-        }
-    }
-    if !model.load_frames.is_empty() {
-        writeln!(
-            out,
-            "\nhand load split equally over frames {:?}",
-            model.load_frames
-        )?;
-    }
-    Ok(())
 }

@@ -82,7 +82,6 @@ impl SimulateArgs {
     }
 }
 
-
 impl NoiseArg {
     pub fn noise(self) -> Noise {
         match self {
@@ -106,7 +105,13 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             bail!("--out writes one subject's session; drop --subjects");
         }
         let w = write_session(&config, path, frames, args.truth_every)?;
-        eprintln!("{}: {} frames, {} records, {} bytes", path.display(), w.frames, w.records, w.bytes);
+        eprintln!(
+            "{}: {} frames, {} records, {} bytes",
+            path.display(),
+            w.frames,
+            w.records,
+            w.bytes
+        );
         return Ok(());
     }
     let mut session = Session::new(&config)?;

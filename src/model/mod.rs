@@ -77,15 +77,6 @@ impl Link {
     }
 }
 
-/// Descriptive data for a frame (names, meanings), off the hot path.
-#[derive(Debug, Clone)]
-pub struct FrameInfo {
-    pub id: usize,
-    pub name: String,
-    /// `(motion, positive)` for a variable frame.
-    pub variable: Option<(String, String)>,
-}
-
 /// A segment of the model, after its inertia has been rotated into its frame.
 #[derive(Debug, Clone)]
 pub struct Segment {
@@ -125,9 +116,7 @@ pub struct NamedJoint {
 #[derive(Debug, Clone)]
 pub struct Model {
     pub name: String,
-    pub base_name: String,
     pub links: Vec<Link>,
-    pub frames: Vec<FrameInfo>,
     /// Frame of each joint variable, in q order.
     pub variable_frames: Vec<usize>,
     pub segments: Vec<Segment>,
@@ -183,7 +172,6 @@ impl Model {
         specs.sort_by_key(|f| f.id);
 
         let mut links = Vec::with_capacity(n);
-        let mut frames = Vec::with_capacity(n);
         let mut variable_frames = Vec::new();
         links.push(Link {
             parent: 0,
@@ -197,11 +185,6 @@ impl Model {
             mass: 0.0,
             com: Vector3::zeros(),
             inertia_com: Matrix3::zeros(),
-        });
-        frames.push(FrameInfo {
-            id: 0,
-            name: file.model.base_name.clone(),
-            variable: None,
         });
         for f in specs {
             let (alpha, a, theta, d) = (eval(&f.alpha), eval(&f.a), eval(&f.theta_offset), eval(&f.d));
@@ -224,11 +207,6 @@ impl Model {
                 mass: 0.0,
                 com: Vector3::zeros(),
                 inertia_com: Matrix3::zeros(),
-            });
-            frames.push(FrameInfo {
-                id: f.id,
-                name: f.name.clone(),
-                variable: f.q.as_ref().map(|q| (q.motion.clone(), q.positive.clone())),
             });
         }
 
@@ -295,9 +273,7 @@ impl Model {
         }
         Ok(Model {
             name: file.model.name.clone(),
-            base_name: file.model.base_name.clone(),
             links,
-            frames,
             variable_frames,
             segments,
             joints,
@@ -319,18 +295,6 @@ impl Model {
     /// Index into q of the variable of `frame`.
     pub fn q_index_of_frame(&self, frame: usize) -> Option<usize> {
         self.links.get(frame).and_then(|l| l.q_index)
-    }
-
-    /// Frames on the path from frame 0 to `frame`, both included, base first.
-    pub fn path_from_base(&self, frame: usize) -> Vec<usize> {
-        let mut path = vec![frame];
-        let mut f = frame;
-        while f != 0 {
-            f = self.links[f].parent;
-            path.push(f);
-        }
-        path.reverse();
-        path
     }
 
     /// Whether `frame` is `ancestor` or lies in its subtree.

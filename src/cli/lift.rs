@@ -7,8 +7,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 
+use super::BodyArgs;
 use crate::batch::StateWriter;
-use crate::cli::BodyArgs;
 use crate::dynamics::{forward_kinematics, rnea, Data, Pose, State};
 use crate::sim::tasks;
 
@@ -37,7 +37,7 @@ fn table_7(task: &str) -> Option<[(f64, f64); 3]> {
     }
 }
 
-pub fn run_lift(args: &LiftArgs) -> Result<()> {
+pub fn run(args: &LiftArgs) -> Result<()> {
     let model = args.body.build()?;
     let movement = tasks::task(&args.task).with_context(|| {
         format!(

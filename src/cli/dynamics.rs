@@ -1,0 +1,58 @@
+//! `ergostream dynamics`: batch inverse dynamics, joint states CSV in, joint loads CSV out.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use super::BodyArgs;
+use crate::batch;
+
+#[derive(Debug, Clone, Args)]
+pub struct DynamicsArgs {
+    /// Joint states CSV.
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// Joint loads CSV to write.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub body: BodyArgs,
+    /// Mass carried in the hands, kg, where the input has no `load_kg` column.
+    #[arg(long, default_value_t = 0.0)]
+    pub load_kg: f64,
+}
+
+pub fn run(args: &DynamicsArgs) -> Result<()> {
+    if !(args.load_kg.is_finite() && args.load_kg >= 0.0) {
+        bail!("--load-kg {}: must be a non-negative number of kg", args.load_kg);
+    }
+    let model = args.body.build()?;
+    let file = args.input.display().to_string();
+    let input = std::fs::File::open(&args.input).with_context(|| format!("opening {file}"))?;
+    let output =
+        std::fs::File::create(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
+    let report = batch::run(
+        &model,
+        std::io::BufReader::new(input),
+        std::io::BufWriter::new(output),
+        args.load_kg,
+        &file,
+    )?;
+    for e in &report.skipped {
+        if e.column.is_empty() {
+            eprintln!("{file}:{}: skipped: {}", e.line, e.message);
+        } else {
+            eprintln!("{file}:{}: column `{}`: skipped: {}", e.line, e.column, e.message);
+        }
+    }
+    eprintln!(
+        "{} rows written to {}",
+        report.rows_written,
+        args.output.display()
+    );
+    if !report.skipped.is_empty() {
+        bail!("{} bad rows skipped (listed above)", report.skipped.len());
+    }
+    Ok(())
+}
