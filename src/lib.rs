@@ -3,9 +3,26 @@
 //!
 //! Data flow: [`model`] (the body, built once) and [`sim`] (synthetic movements and
 //! the suit) → [`simulate`] (IMU frames over [`ipc`]) → [`ingest`] (frame checks) →
-//! [`pipeline`] (calibration, joint angles, filters, [`dynamics`], L5/S1 loads and
-//! monitor) → [`service`] (topics out). [`demo`], [`evaluate`], [`send`],
-//! [`subscribe`], [`batch`] and [`lift`] are the other commands; [`cli`] parses them.
+//! [`pipeline`] (stages: calibration, joint angles, filters, [`dynamics`], L5/S1 loads,
+//! monitor) → [`service`] (topics out). [`session`] records, replays, imports and
+//! analyses sessions with the same pipeline; [`evaluate`] runs simulator and pipeline
+//! against the truth; [`batch`] is inverse dynamics over CSV. The command line is a
+//! client of this library, in the binary.
+//!
+//! # Names of frames and rotations
+//!
+//! - A rotation or pose is named `a_from_b`: it maps coordinates in frame `b` to frame
+//!   `a` (`world_from_segment * v_in_segment = v_in_world`), Craig's `{}^a R_b`.
+//! - A vector names its frame last: `<quantity>_in_<frame>` (`acc_in_frame0`,
+//!   `omega_in_world`); a point also names its origin (`sensor_in_frame0`: the
+//!   sensor's position from the frame-0 origin, in frame 0).
+//! - Frames: `world` (the suit's, z up), `frame0` ... `frame48` (the model's DH
+//!   frames, frame 0 at the right toe, y up), `segment` (the DH frame a segment's mass
+//!   is attached to), `sensor` (an IMU's own axes).
+//! - Units are SI (m, s, kg, rad, N, N m) unless a name says otherwise (`_ns`, `_deg`,
+//!   `_ms`, `_kg`).
+//!
+//! The wire types of `ergostream_proto` keep their published names and layout.
 
 pub mod batch;
 pub mod cli;

@@ -206,25 +206,25 @@ impl Suit {
             let r = m.position;
             // a - g at the sensor point, in the segment frame.
             let specific = data.acc[m.frame] + data.omega_dot[m.frame].cross(&r) + w.cross(&w.cross(&r));
-            let world_r_frame = self.world_from_frame0 * pose.rotation;
+            let world_from_segment = self.world_from_frame0 * pose.rotation;
             let drift = Rotation3::from_axis_angle(&Vector3::z_axis(), m.heading_drift * t_s);
-            let mut world_r_sensor = *drift.matrix() * world_r_frame * m.rotation;
+            let mut world_from_sensor = *drift.matrix() * world_from_segment * m.rotation;
             if n.orientation_noise_deg > 0.0 {
                 let e = Vector3::new(
                     gaussian(&mut self.rng),
                     gaussian(&mut self.rng),
                     gaussian(&mut self.rng),
                 ) * n.orientation_noise_deg.to_radians();
-                world_r_sensor *= *Rotation3::new(e).matrix();
+                world_from_sensor *= *Rotation3::new(e).matrix();
             }
             // The suit's own fusion rotates the specific force with its drifting heading.
-            let mut free = drift * (world_r_frame * specific) + g_world + m.acc_bias;
+            let mut free = drift * (world_from_segment * specific) + g_world + m.acc_bias;
             let mut gyro = m.rotation.transpose() * w + m.gyro_bias;
             for k in 0..3 {
                 free[k] += gaussian(&mut self.rng) * n.acc_noise;
                 gyro[k] += gaussian(&mut self.rng) * n.gyro_noise;
             }
-            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(world_r_sensor));
+            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(world_from_sensor));
             frame.samples[i] = ImuSample {
                 orientation_wxyz: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
                 free_acc_world: [free.x as f32, free.y as f32, free.z as f32],
