@@ -3,7 +3,7 @@
 mod common;
 
 use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 
 use ergostream::pipeline::filter::{
     butterworth_sos, dc_group_delay, savitzky_golay_weights, ChannelFilter, FilterKind,
@@ -16,13 +16,13 @@ const WINDOWS: [usize; 3] = [2, 4, 7];
 
 fn scipy(spec: &Value) -> Value {
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scipy_filters.py");
-    let mut child = Command::new("python3")
+    let mut child = common::python::python()
         .arg(script)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python3 runs (pip install -r tests/requirements.txt)");
+        .expect("the test Python runs (tests/setup-python)");
     child
         .stdin
         .take()

@@ -158,15 +158,14 @@ fn a_python_client_reads_the_loads() {
     let prefix = Prefix::new("pyloads");
     let (mut run, _run_log) = start_service(&prefix, 5);
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/subscribe_loads.py");
-    let (mut py, py_out, py_err) =
-        spawn_collecting(std::process::Command::new("python3").arg(&script).args([
-            "--subject",
-            "5",
-            "--count",
-            "200",
-            "--prefix",
-            &prefix.0,
-        ]));
+    let (mut py, py_out, py_err) = spawn_collecting(common::python::python().arg(&script).args([
+        "--subject",
+        "5",
+        "--count",
+        "200",
+        "--prefix",
+        &prefix.0,
+    ]));
     let (mut rust, rust_out, rust_err) = spawn_collecting(&mut ergostream(
         &prefix,
         &[

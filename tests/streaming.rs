@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 use common::procs::{collect, ergostream, spawn_collecting, subscribed, wait_exit, wait_for, Prefix, Proc};
@@ -154,7 +154,7 @@ fn a_python_client_receives_the_same_frames() {
     let prefix = Prefix::new("py");
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/subscribe_imu.py");
     let (mut py, py_out, py_err) = spawn_collecting(
-        Command::new("python3")
+        common::python::python()
             .arg(&script)
             .args(["--count", "50", "--prefix", &prefix.0]),
     );

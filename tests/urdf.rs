@@ -3,8 +3,6 @@
 
 mod common;
 
-use std::process::Command;
-
 use common::*;
 use ergostream::dynamics::{rnea, Data, State};
 use ergostream::model::urdf::to_urdf;
@@ -71,12 +69,12 @@ fn pinocchio_loads_the_urdf_as_the_same_tree_with_the_same_dynamics() {
     std::fs::write(&cases_path, spec.to_string()).unwrap();
 
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pinocchio_rnea.py");
-    let out = Command::new("python3")
+    let out = common::python::python()
         .arg(&script)
         .arg(&urdf_path)
         .arg(&cases_path)
         .output()
-        .expect("python3 runs (pip install -r tests/requirements.txt)");
+        .expect("the test Python runs (tests/setup-python)");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     println!("{stdout}");

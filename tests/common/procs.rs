@@ -66,7 +66,7 @@ pub fn spawn_collecting(cmd: &mut Command) -> (Proc, Lines, Lines) {
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
-        .unwrap_or_else(|e| panic!("starting {cmd:?}: {e} (python3: pip install -r tests/requirements.txt)"));
+        .unwrap_or_else(|e| panic!("starting {cmd:?}: {e}"));
     let out = collect(child.stdout.take().unwrap());
     let err = collect(child.stderr.take().unwrap());
     (Proc(child), out, err)
