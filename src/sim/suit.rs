@@ -224,7 +224,8 @@ impl Suit {
                 free[k] += gaussian(&mut self.rng) * n.acc_noise;
                 gyro[k] += gaussian(&mut self.rng) * n.gyro_noise;
             }
-            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(world_from_sensor));
+            let q =
+                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(world_from_sensor));
             frame.samples[i] = ImuSample {
                 orientation_wxyz: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
                 free_acc_world: [free.x as f32, free.y as f32, free.z as f32],
