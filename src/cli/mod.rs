@@ -9,6 +9,12 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use crate::model::spec::{BodySpec, SubjectSpec};
 use crate::model::{inertia, urdf, Model, Sex};
 
+mod analyze;
+mod inspect;
+mod interchange;
+mod record;
+mod replay;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "ergostream",
@@ -44,17 +50,17 @@ pub enum Command {
     /// alerts for each subject, live over iceoryx2.
     Run(crate::service::RunArgs),
     /// Record one subject's streams into a session file (.ergo).
-    Record(crate::session::record::RecordArgs),
+    Record(record::RecordArgs),
     /// Publish a session file's frames on the live services with their recorded timing.
-    Replay(crate::session::replay::ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// The whole pipeline over a session file, in-process: CSV results and per-lift peaks.
-    Analyze(crate::session::analyze::AnalyzeArgs),
+    Analyze(analyze::AnalyzeArgs),
     /// Write a session's sensor orientations as an OpenSim OpenSense .sto table.
-    Export(crate::session::interchange::ExportArgs),
+    Export(interchange::ExportArgs),
     /// Read an OpenSim OpenSense orientation .sto table into a session file.
-    Import(crate::session::interchange::ImportArgs),
+    Import(interchange::ImportArgs),
     /// What a session file holds: header, duration, gaps, dropouts, load changes.
-    Inspect(crate::session::inspect::InspectArgs),
+    Inspect(inspect::InspectArgs),
     /// Publish a control message (calibrate) or a hand load to the service.
     Send(crate::send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
@@ -219,17 +225,17 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::evaluate::run(&args)
         }
         Command::Send(args) => crate::send::run(&args),
-        Command::Record(args) => crate::session::record::run(&args),
-        Command::Replay(args) => crate::session::replay::run(&args),
+        Command::Record(args) => record::run(&args),
+        Command::Replay(args) => replay::run(&args),
         Command::Inspect(args) => {
             quiet_on_closed_pipe();
-            crate::session::inspect::run(&args)
+            inspect::run(&args)
         }
-        Command::Export(args) => crate::session::interchange::export(&args),
-        Command::Import(args) => crate::session::interchange::import(&args),
+        Command::Export(args) => interchange::run_export(&args),
+        Command::Import(args) => interchange::run_import(&args),
         Command::Analyze(args) => {
             quiet_on_closed_pipe();
-            crate::session::analyze::run(&args)
+            analyze::run(&args)
         }
     }
 }

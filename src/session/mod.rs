@@ -1,5 +1,14 @@
-//! Recorded sessions: the `.ergo` file format and the commands that write, replay and
-//! inspect it.
+//! Recorded sessions: the `.ergo` file format, and what reads and writes it.
+//!
+//! - [`format`]: the file layout; a writer and a record-by-record reader.
+//! - [`reader`]: a whole session in memory, the reader of every command that reads
+//!   sessions ([`replay`], [`inspect`], `analyze`, [`interchange::export`]).
+//! - [`record`]: live streams into a file; [`replay`]: a file onto the live streams.
+//! - [`inspect`]: a session's time span, gaps and dropouts.
+//! - [`analyze`]: the pipeline over a session; [`outputs`] writes its tables
+//!   ([`table`]), OpenSim files ([`opensim`]) and plot ([`plot`]).
+//! - [`interchange`]: orientation tables of other systems ([`opensim`],
+//!   [`orientation_csv`]) into sessions and back.
 
 pub mod analyze;
 pub mod format;
@@ -7,7 +16,9 @@ pub mod inspect;
 pub mod interchange;
 pub mod opensim;
 pub mod orientation_csv;
+pub mod outputs;
 pub mod plot;
+pub mod reader;
 pub mod record;
 pub mod replay;
 pub mod table;

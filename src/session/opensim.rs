@@ -1,18 +1,24 @@
-//! OpenSim OpenSense orientation files (`.sto`): written from and read into IMU frames.
+//! OpenSim files: OpenSense orientation tables (`.sto`, written from and read into IMU
+//! frames) and an analysis' storage files (`joints.mot`, `loads.sto`).
 //!
 //! The format: `key=value` header lines ending with `endheader`, then a tab-separated
-//! table whose first column is `time` (s) and whose other columns are IMUs, each cell
-//! a `w,x,y,z` quaternion (sensor to world). Column names are OpenSense body names;
-//! other names can be mapped with a file of `column = sensor` lines.
+//! table whose first column is `time` (s). In an orientation table the other columns
+//! are IMUs, each cell a `w,x,y,z` quaternion (sensor to world); column names are
+//! OpenSense body names, and other names can be mapped with a file of
+//! `column = sensor` lines.
 
 use std::io::Write;
 
 use ergostream_proto::{ImuFrame, SensorSite};
 use nalgebra::{Quaternion, UnitQuaternion};
 
-use super::interchange::{
-    choose_rate, columns_to_sites, set_orientation, without_bom, FrameSink, Imported, TableError, World,
-};
+use super::analyze::Row;
+use super::interchange::columns::columns_to_sites;
+use super::interchange::orientation::set_orientation;
+use super::interchange::rate::choose_rate;
+use super::interchange::sequence::FrameSink;
+use super::interchange::{without_bom, Imported, TableError, World};
+use super::table::TableWriter;
 
 /// OpenSense column name of each of our sensors (chest has none in OpenSense; ours is
 /// `sternum_imu`).
@@ -52,7 +58,7 @@ pub fn write_orientations(
     let names: Vec<&str> = SensorSite::ALL.iter().map(|s| opensense_name(*s)).collect();
     writeln!(out, "time\t{}", names.join("\t"))?;
     let t0 = frames.first().map_or(0, |f| f.timestamp_ns);
-    let rot = world.file_from_ours();
+    let file_from_world = world.file_from_world();
     for f in frames {
         write!(out, "{:.9}", f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9)?;
         for (i, s) in f.samples.iter().enumerate() {
@@ -61,7 +67,7 @@ pub fn write_orientations(
                 continue;
             }
             let [w, x, y, z] = s.orientation_wxyz.map(f64::from);
-            let q = rot * UnitQuaternion::new_unchecked(Quaternion::new(w, x, y, z));
+            let q = file_from_world * UnitQuaternion::new_unchecked(Quaternion::new(w, x, y, z));
             write!(out, "\t{:.9},{:.9},{:.9},{:.9}", q.w, q.i, q.j, q.k)?;
         }
         writeln!(out)?;
@@ -144,7 +150,7 @@ pub fn read_orientations(
             .trim()
             .parse()
             .map_err(|_| err(line, "time", format!("`{}` is not a number", cells[0])))?;
-        let mut f = sink.frame_at(t).map_err(|m| err(line, "time", m))?;
+        let mut f = sink.frame_at(t).map_err(|e| err(line, "time", e.to_string()))?;
         for (k, cell) in cells[1..].iter().enumerate() {
             let Some(site) = sites[k] else { continue };
             let column = columns[k + 1];
@@ -157,11 +163,12 @@ pub fn read_orientations(
                 .as_slice()
                 .try_into()
                 .map_err(|_| err(line, column, format!("`{cell}` has {} numbers, not 4", v.len())))?;
-            set_orientation(&mut f, site, wxyz, world).map_err(|m| err(line, column, m))?;
+            set_orientation(&mut f, site, wxyz, world).map_err(|e| err(line, column, e.to_string()))?;
         }
         sink.push(t, f);
     }
-    let rate_hz = choose_rate(rate_hz, stated, &sink.times()).map_err(|m| err(header_line, "time", m))?;
+    let rate_hz =
+        choose_rate(rate_hz, stated, &sink.times()).map_err(|e| err(header_line, "time", e.to_string()))?;
     let (frames, duplicate_rows) = sink.finish(rate_hz);
     Ok(Imported {
         frames,
@@ -170,4 +177,54 @@ pub fn read_orientations(
         duplicate_rows,
         hand_loads: Vec::new(),
     })
+}
+
+/// The header of a storage file `name` of `rows` rows and the named `columns` (the
+/// first being `time`).
+fn storage_header(name: &str, rows: usize, columns: &[&str], in_degrees: bool) -> String {
+    format!(
+        "{name}\nversion=1\nnRows={rows}\nnColumns={}\ninDegrees={}\nendheader\n{}",
+        columns.len(),
+        if in_degrees { "yes" } else { "no" },
+        columns.join("\t")
+    )
+}
+
+/// Writes an analysis' joint angles as `joints.mot`: time (s since `t0_ns`) and one
+/// column per joint variable (`variables`, in model order), degrees.
+pub fn write_joint_angles(
+    out: impl Write,
+    rows: &[Row],
+    t0_ns: u64,
+    variables: &[String],
+) -> std::io::Result<()> {
+    let columns: Vec<&str> = std::iter::once("time")
+        .chain(variables.iter().map(String::as_str))
+        .collect();
+    let mut t = TableWriter::new(out, b'\t');
+    t.line(&storage_header("joints", rows.len(), &columns, true))?;
+    for r in rows {
+        t.num(r.time_ns.saturating_sub(t0_ns) as f64 * 1e-9, 6);
+        r.q.iter().for_each(|v| _ = t.num(v.to_degrees(), 6));
+        t.end_row()?;
+    }
+    t.finish().map(drop)
+}
+
+/// Writes an analysis' named joint loads as `loads.sto`: time (s since `t0_ns`), one
+/// column per named output (`outputs`, N m) and the L5/S1 compression (N).
+pub fn write_joint_loads(out: impl Write, rows: &[Row], t0_ns: u64, outputs: &[&str]) -> std::io::Result<()> {
+    let columns: Vec<&str> = std::iter::once("time")
+        .chain(outputs.iter().copied())
+        .chain(["l5s1_compression_n"])
+        .collect();
+    let mut t = TableWriter::new(out, b'\t');
+    t.line(&storage_header("loads", rows.len(), &columns, false))?;
+    for r in rows {
+        t.num(r.time_ns.saturating_sub(t0_ns) as f64 * 1e-9, 6);
+        r.named.iter().for_each(|v| _ = t.num(*v, 6));
+        t.num(r.compression_n, 3);
+        t.end_row()?;
+    }
+    t.finish().map(drop)
 }

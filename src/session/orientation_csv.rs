@@ -23,9 +23,12 @@
 use ergostream_proto::{status, ImuFrame, SensorSite, N_SENSORS};
 use nalgebra::Vector3;
 
+use super::interchange::columns::site_named;
+use super::interchange::orientation::set_orientation;
+use super::interchange::rate::choose_rate;
+use super::interchange::sequence::FrameSink;
 use super::interchange::{
-    choose_rate, set_orientation, site_named, without_bom, FrameSink, Imported, TableError, World,
-    MAX_FREE_ACC_M_S2, MAX_HAND_LOAD_KG, MAX_RATE_RAD_S,
+    without_bom, Imported, TableError, World, MAX_FREE_ACC_M_S2, MAX_HAND_LOAD_KG, MAX_RATE_RAD_S,
 };
 use super::table::TableWriter;
 
@@ -196,8 +199,8 @@ pub fn read(
             stated = Some(r.ok_or_else(|| err(i + 1, "rate_hz", format!("`{v}` is not a positive rate")))?);
         }
         if let Some(v) = l.strip_prefix("world=") {
-            let w = <World as clap::ValueEnum>::from_str(v.trim(), true);
-            stated_world = Some(w.map_err(|_| err(i + 1, "world", format!("`{v}` is not z-up or y-up")))?);
+            let w = World::from_name(v.trim());
+            stated_world = Some(w.ok_or_else(|| err(i + 1, "world", format!("`{v}` is not z-up or y-up")))?);
         }
     }
     let world = world.or(stated_world).unwrap_or(World::ZUp);
@@ -209,7 +212,7 @@ pub fn read(
         cell.parse()
             .map_err(|_| err(line, columns[k], format!("`{cell}` is not a number")))
     };
-    let from_file = world.file_from_ours().inverse();
+    let world_from_file = world.file_from_world().inverse();
     let mut sink = FrameSink::new(subject);
     let mut hand_loads: Vec<(u64, f64)> = Vec::new();
     for r in reader.records() {
@@ -226,7 +229,9 @@ pub fn read(
         let t: f64 = r[time]
             .parse()
             .map_err(|_| err(line, columns[time], format!("`{}` is not a number", &r[time])))?;
-        let mut f = sink.frame_at(t).map_err(|m| err(line, columns[time], m))?;
+        let mut f = sink
+            .frame_at(t)
+            .map_err(|e| err(line, columns[time], e.to_string()))?;
         if let Some(k) = load {
             let kg = number(&r, k, line)?;
             if !kg.is_nan() {
@@ -247,7 +252,9 @@ pub fn read(
             for (v, &k) in wxyz.iter_mut().zip(&s.q) {
                 *v = number(&r, k, line)?;
             }
-            if !set_orientation(&mut f, s.site, wxyz, world).map_err(|m| err(line, columns[s.q[0]], m))? {
+            if !set_orientation(&mut f, s.site, wxyz, world)
+                .map_err(|e| err(line, columns[s.q[0]], e.to_string()))?
+            {
                 continue;
             }
             // A vector of three cells: all empty = not given for this sample.
@@ -284,14 +291,14 @@ pub fn read(
                 .transpose()?
                 .flatten()
             {
-                sample.free_acc_world = (from_file * v).map(|x| x as f32).into();
+                sample.free_acc_world = (world_from_file * v).map(|x| x as f32).into();
                 sample.status &= !status::NO_FREE_ACC;
             }
         }
         sink.push(t, f);
     }
-    let rate_hz =
-        choose_rate(rate_hz, stated, &sink.times()).map_err(|m| err(header_line, columns[time], m))?;
+    let rate_hz = choose_rate(rate_hz, stated, &sink.times())
+        .map_err(|e| err(header_line, columns[time], e.to_string()))?;
     let (frames, duplicate_rows) = sink.finish(rate_hz);
     Ok(Imported {
         frames,
@@ -319,12 +326,11 @@ pub fn write(
         }
     }
     let mut t = TableWriter::new(out, b',');
-    let world_name = <World as clap::ValueEnum>::to_possible_value(&world).map(|v| v.get_name().to_string());
     t.line(&format!("# rate_hz={rate_hz}"))?;
-    t.line(&format!("# world={}", world_name.unwrap_or_default()))?;
+    t.line(&format!("# world={}", world.name()))?;
     t.line(&header.join(","))?;
     let t0 = frames.first().map_or(0, |f| f.timestamp_ns);
-    let to_file = world.file_from_ours();
+    let file_from_world = world.file_from_world();
     for f in frames {
         let i = loads.partition_point(|l| l.0 <= f.timestamp_ns);
         t.num(f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9, 9)
@@ -336,8 +342,9 @@ pub fn write(
             }
             let s = &f.samples[i];
             let [w, x, y, z] = s.orientation_wxyz.map(f64::from);
-            let q = to_file * nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z));
-            let a = to_file * Vector3::from(s.free_acc_world.map(f64::from));
+            let q = file_from_world
+                * nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z));
+            let a = file_from_world * Vector3::from(s.free_acc_world.map(f64::from));
             for v in [q.w, q.i, q.j, q.k] {
                 t.num(v, 9);
             }

@@ -1,160 +1,210 @@
-//! `ergostream replay`: publish a session's IMU frames (and its truth and hand-load
-//! records) on the live services with the recorded timing, so `run` processes them as
-//! it would a suit. Frames go out unchanged (sequence numbers and sensor timestamps
-//! as recorded; `--subject` rewrites the subject id). With `--loop`, each pass after
-//! the first shifts sequence numbers and sensor times (frames, truth, hand loads)
-//! past the end of the previous one, so the stream continues instead of restarting.
+//! Replay: a session's IMU frames (and its truth and hand-load records) published on
+//! the live services with the recorded timing, so `run` processes them as it would a
+//! suit. Frames go out unchanged (sequence numbers and sensor timestamps as recorded;
+//! a subject given rewrites the subject id). Repeating, each pass after the first
+//! shifts sequence numbers and sensor times (frames, truth, hand loads) past the end
+//! of the previous one, so the stream continues instead of restarting.
 
-use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
-use clap::Args;
 use ergostream_proto::{HandLoad, ImuFrame, Topic, TruthFrame};
+use iceoryx2::prelude::*;
 
-use super::format::{open, Record};
-use crate::cli::IpcArgs;
-use crate::ipc::StreamPublisher;
+use super::format::SessionError;
+use super::reader::{self, RecordRef, Session};
+use crate::ipc::{IpcError, IpcSettings, StreamPublisher};
 
-#[derive(Debug, Clone, Args)]
-pub struct ReplayArgs {
+/// Speeds a replay accepts: recorded seconds per wall-clock second.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.01..=1000.0;
+
+/// Longest a paced replay sleeps before it looks at its stop request again.
+const STOP_CHECK: Duration = Duration::from_millis(50);
+
+/// What to replay, and how.
+#[derive(Debug, Clone)]
+pub struct ReplayConfig {
     /// Session file (`.ergo`).
-    pub file: PathBuf,
+    pub session: PathBuf,
     /// Recorded seconds per wall-clock second.
-    #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
     /// As fast as possible.
-    #[arg(long)]
     pub fast: bool,
-    /// Start again from the beginning at the end (until Ctrl-C).
-    #[arg(long = "loop")]
+    /// Start again from the beginning at the end, until stopped.
     pub repeat: bool,
     /// Publish as this subject (default: the recorded one).
-    #[arg(long)]
     pub subject: Option<u32>,
-    #[command(flatten)]
-    pub ipc: IpcArgs,
 }
 
-/// Reads every record of a session; a damaged tail is reported and the valid records
-/// before it are kept.
-pub fn load(path: &std::path::Path) -> Result<(super::format::Header, Vec<Record>)> {
-    let mut reader = open(path)?;
-    let mut records = Vec::new();
-    while let Some(r) = reader.next_record() {
-        match r {
-            Ok(r) => records.push(r),
-            Err(e) => {
-                tracing::warn!("{e}; replaying the {} records before it", records.len());
+/// Why a replay failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("--speed {0}: must be between 0.01 and 1000")]
+    Speed(f64),
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error("{file}: no IMU frames to replay")]
+    NoFrames { file: String },
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("recorded times beyond what can be paced")]
+    Pacing,
+    #[error("publishing {what}")]
+    Publish {
+        what: &'static str,
+        #[source]
+        source: IpcError,
+    },
+}
+
+/// What a replay sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReplayReport {
+    /// IMU frames published, over all passes.
+    pub frames: u64,
+}
+
+/// A session read and its subject's services open, ready to publish.
+pub struct Replay {
+    config: ReplayConfig,
+    session: Session,
+    subject: u32,
+    node: Node<ipc::Service>,
+    imu: StreamPublisher<ImuFrame>,
+    truth: StreamPublisher<TruthFrame>,
+    hand_load: StreamPublisher<HandLoad>,
+}
+
+impl Replay {
+    /// Reads the session (a damaged tail is left off: [`Replay::damage`]) and opens
+    /// the services of the subject to publish as.
+    pub fn open(config: ReplayConfig, settings: &IpcSettings) -> Result<Replay, ReplayError> {
+        if !(config.speed.is_finite() && SPEED_RANGE.contains(&config.speed)) {
+            return Err(ReplayError::Speed(config.speed));
+        }
+        let session = reader::read(&config.session)?;
+        if session.frames.is_empty() {
+            return Err(ReplayError::NoFrames { file: session.file });
+        }
+        let subject = config.subject.unwrap_or(session.header.subject_id);
+        let node = settings.node(&format!("ergostream-replay-{}", std::process::id()))?;
+        let imu = StreamPublisher::new(&node, Topic::Imu, subject)?;
+        let truth = StreamPublisher::new(&node, Topic::Truth, subject)?;
+        let hand_load = StreamPublisher::new(&node, Topic::HandLoad, subject)?;
+        Ok(Replay {
+            config,
+            session,
+            subject,
+            node,
+            imu,
+            truth,
+            hand_load,
+        })
+    }
+
+    /// IMU frames in one pass.
+    pub fn frames(&self) -> usize {
+        self.session.frames.len()
+    }
+
+    /// The subject published as.
+    pub fn subject(&self) -> u32 {
+        self.subject
+    }
+
+    /// Records read before the session's damage, and the damage.
+    pub fn damage(&self) -> Option<(usize, &SessionError)> {
+        self.session.damage.as_ref().map(|d| (self.session.records(), d))
+    }
+
+    /// Publishes the session, once or repeating, until the end or a stop request:
+    /// `stop` turning true, or SIGINT/SIGTERM (iceoryx2's handling). `progress` hears
+    /// the share of the pass done (0-1) after each IMU frame.
+    pub fn run(
+        self,
+        stop: Option<&AtomicBool>,
+        mut progress: impl FnMut(f64),
+    ) -> Result<ReplayReport, ReplayError> {
+        let Replay {
+            config,
+            session,
+            subject,
+            node,
+            imu,
+            truth,
+            hand_load,
+        } = self;
+        let stopped = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
+        let publish = |what| move |source| ReplayError::Publish { what, source };
+        let frames = &session.frames;
+        let t0 = frames[0].timestamp_ns;
+        // Shift of each further pass: one period past the last frame.
+        let (last_seq, last_ns) = frames.iter().fold((0, t0), |acc, f| {
+            (acc.0.max(f.sequence), acc.1.max(f.timestamp_ns))
+        });
+        let period_ns = (1e9 / session.header.rate_hz) as u64;
+        let (seq_step, time_step) = (last_seq + 1, last_ns - t0 + period_ns);
+        let records = session.records() as f64;
+        let mut sent = 0u64;
+        let mut pass: u64 = 0;
+        'outer: loop {
+            let (seq_shift, time_shift) = (pass * seq_step, pass * time_step);
+            let wall0 = Instant::now();
+            for (i, r) in session.in_file_order().enumerate() {
+                match r {
+                    RecordRef::Imu(f) => {
+                        let mut f = *f;
+                        f.subject_id = subject;
+                        let offset_s = f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9 / config.speed;
+                        f.sequence += seq_shift;
+                        f.timestamp_ns += time_shift;
+                        if !config.fast {
+                            let due = Duration::try_from_secs_f64(offset_s)
+                                .ok()
+                                .and_then(|d| wall0.checked_add(d))
+                                .ok_or(ReplayError::Pacing)?;
+                            loop {
+                                let now = Instant::now();
+                                if due <= now {
+                                    break;
+                                }
+                                if stopped() || node.wait((due - now).min(STOP_CHECK)).is_err() {
+                                    break 'outer;
+                                }
+                            }
+                        }
+                        if stopped() {
+                            break 'outer;
+                        }
+                        imu.send(&f).map_err(publish("an IMU frame"))?;
+                        sent += 1;
+                        progress((i + 1) as f64 / records);
+                    }
+                    RecordRef::Truth(t) => {
+                        let mut t = *t;
+                        t.subject_id = subject;
+                        t.sequence += seq_shift;
+                        t.timestamp_ns += time_shift;
+                        truth.send(&t).map_err(publish("a truth frame"))?;
+                    }
+                    RecordRef::HandLoad(h) => {
+                        let mut h = *h;
+                        h.subject_id = subject;
+                        h.timestamp_ns += time_shift;
+                        hand_load.send(&h).map_err(publish("a hand load"))?;
+                    }
+                    RecordRef::Annotation(_) | RecordRef::Alert(_) => {}
+                }
+            }
+            if !config.repeat {
+                break;
+            }
+            pass += 1;
+            if stopped() || node.wait(Duration::ZERO).is_err() {
                 break;
             }
         }
+        Ok(ReplayReport { frames: sent })
     }
-    Ok((reader.header, records))
-}
-
-pub fn run(args: &ReplayArgs) -> Result<()> {
-    if !(args.speed.is_finite() && (0.01..=1000.0).contains(&args.speed)) {
-        bail!("--speed {}: must be between 0.01 and 1000", args.speed);
-    }
-    let (header, records) = load(&args.file)?;
-    let subject = args.subject.unwrap_or(header.subject_id);
-    let settings = args.ipc.settings()?;
-    let node = settings.node(&format!("ergostream-replay-{}", std::process::id()))?;
-    let imu = StreamPublisher::<ImuFrame>::new(&node, Topic::Imu, subject)?;
-    let truth = StreamPublisher::<TruthFrame>::new(&node, Topic::Truth, subject)?;
-    let hand_load = StreamPublisher::<HandLoad>::new(&node, Topic::HandLoad, subject)?;
-    let frames = records.iter().filter(|r| matches!(r, Record::Imu(_))).count();
-    let Some(t0) = records.iter().find_map(|r| match r {
-        Record::Imu(f) => Some(f.timestamp_ns),
-        _ => None,
-    }) else {
-        bail!("{}: no IMU frames to replay", args.file.display());
-    };
-    eprintln!(
-        "replaying {} ({frames} frames, subject {subject}) {}",
-        args.file.display(),
-        if args.fast {
-            "as fast as possible".to_string()
-        } else {
-            format!("at {}x", args.speed)
-        }
-    );
-    let progress = std::io::stdout().is_terminal();
-    let mut sent = 0u64;
-    // Shift of each further pass: one period past the last frame.
-    let (last_seq, last_ns) = records.iter().fold((0, t0), |acc, r| match r {
-        Record::Imu(f) => (acc.0.max(f.sequence), acc.1.max(f.timestamp_ns)),
-        _ => acc,
-    });
-    let period_ns = (1e9 / header.rate_hz) as u64;
-    let (seq_step, time_step) = (last_seq + 1, last_ns - t0 + period_ns);
-    let mut pass: u64 = 0;
-    'outer: loop {
-        let (seq_shift, time_shift) = (pass * seq_step, pass * time_step);
-        let wall0 = Instant::now();
-        let mut last_shown = Instant::now();
-        for (i, r) in records.iter().enumerate() {
-            match r {
-                Record::Imu(f) => {
-                    let mut f = **f;
-                    f.subject_id = subject;
-                    let offset_s = f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9 / args.speed;
-                    f.sequence += seq_shift;
-                    f.timestamp_ns += time_shift;
-                    if !args.fast {
-                        let due = Duration::try_from_secs_f64(offset_s)
-                            .ok()
-                            .and_then(|d| wall0.checked_add(d))
-                            .context("recorded times beyond what can be paced")?;
-                        let now = Instant::now();
-                        if due > now && node.wait(due - now).is_err() {
-                            break 'outer;
-                        }
-                    }
-                    imu.send(&f).context("publishing an IMU frame")?;
-                    sent += 1;
-                    if progress && last_shown.elapsed() > Duration::from_millis(250) {
-                        last_shown = Instant::now();
-                        let done = (i + 1) as f64 / records.len() as f64;
-                        let bar = (done * 40.0) as usize;
-                        print!(
-                            "\r[{}{}] {:5.1} %",
-                            "#".repeat(bar),
-                            " ".repeat(40 - bar),
-                            done * 100.0
-                        );
-                        let _ = std::io::stdout().flush();
-                    }
-                }
-                Record::Truth(t) => {
-                    let mut t = **t;
-                    t.subject_id = subject;
-                    t.sequence += seq_shift;
-                    t.timestamp_ns += time_shift;
-                    truth.send(&t).context("publishing a truth frame")?;
-                }
-                Record::HandLoad(h) => {
-                    let mut h = *h;
-                    h.subject_id = subject;
-                    h.timestamp_ns += time_shift;
-                    hand_load.send(&h).context("publishing a hand load")?;
-                }
-                Record::Annotation(_) | Record::Alert(_) => {}
-            }
-        }
-        if !args.repeat {
-            break;
-        }
-        pass += 1;
-        if node.wait(Duration::ZERO).is_err() {
-            break;
-        }
-    }
-    if progress {
-        println!();
-    }
-    eprintln!("replayed {sent} frames");
-    Ok(())
 }

@@ -91,18 +91,6 @@ impl<W: Write> TableWriter<W> {
         self
     }
 
-    /// Several numbers joined by `join` in one cell (an OpenSense quaternion `w,x,y,z`).
-    pub fn nums(&mut self, v: &[f64], decimals: usize, join: u8) -> &mut Self {
-        self.next_cell();
-        for (k, x) in v.iter().enumerate() {
-            if k > 0 {
-                self.line.push(join);
-            }
-            push_fixed(&mut self.line, *x, decimals);
-        }
-        self
-    }
-
     pub fn int(&mut self, v: u64) -> &mut Self {
         self.next_cell();
         push_u64(&mut self.line, v);

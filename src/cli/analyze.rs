@@ -1,0 +1,166 @@
+//! `ergostream analyze`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use super::BodyArgs;
+use crate::pipeline::monitor::Phase;
+use crate::pipeline::PipelineConfig;
+use crate::session::analyze::{analyze, compare};
+use crate::session::{absent_sensors, outputs, reader};
+
+#[derive(Debug, Clone, Args)]
+pub struct AnalyzeArgs {
+    /// Session file (`.ergo`).
+    pub file: PathBuf,
+    /// The live (causal) filter instead of the zero-phase one.
+    #[arg(long, conflicts_with = "offline")]
+    pub live: bool,
+    /// Zero-phase filtering of the paper's Butterworth (the default).
+    #[arg(long)]
+    pub offline: bool,
+    /// Output folder (default: next to the file, `<name>_analysis`).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Service configuration (TOML): its limits for the session's subject apply, and
+    /// with `--live` its filter.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// No PNG plot.
+    #[arg(long)]
+    pub no_plot: bool,
+    #[command(flatten)]
+    pub body: BodyArgs,
+}
+
+pub fn run(args: &AnalyzeArgs) -> Result<()> {
+    let model = args.body.build()?;
+    let started = Instant::now();
+    let session = reader::read(&args.file)?;
+    let loads = session.mass_changes();
+    let read_s = started.elapsed().as_secs_f64();
+    let frames = &session.frames;
+    if frames.is_empty() {
+        bail!("{}: no IMU frames", args.file.display());
+    }
+    if let Some(d) = &session.damage {
+        eprintln!("warning: {d}; analysing the records before it");
+    }
+    let offline = !args.live;
+    let service = match &args.config {
+        Some(p) => crate::service::ServiceConfig::load(p)?,
+        None => crate::service::ServiceConfig::default(),
+    };
+    let config = PipelineConfig {
+        rate_hz: session.header.rate_hz,
+        limits: service.limits_for(session.header.subject_id),
+        filter: crate::pipeline::filter_choice(&service.filter).context("filter")?,
+        ..PipelineConfig::default()
+    };
+    let derived = frames.iter().any(|f| {
+        let foot = &f.samples[ergostream_proto::SensorSite::RightFoot as usize];
+        f.valid_mask != 0 && foot.status & ergostream_proto::status::GYRO_DERIVED != 0
+    });
+    if derived && !offline {
+        eprintln!(
+            "warning: {}: angular rates derived from orientations (an imported table): the live \
+             filter takes them as measured and their noise reaches the loads; --offline is the \
+             analysis for such data",
+            args.file.display()
+        );
+    }
+    let mut a = analyze(&model, frames, &loads, config, offline)
+        .with_context(|| format!("analysing {}", args.file.display()))?;
+    if a.rows.is_empty() {
+        let absent = absent_sensors(frames);
+        if !absent.is_empty() {
+            bail!(
+                "{}: no output: calibration needs all 16 sensors; never present: {}",
+                args.file.display(),
+                absent.join(", ")
+            );
+        }
+        bail!(
+            "{}: no output: no still N-pose of {} s to calibrate from (a session must start with one)",
+            args.file.display(),
+            config.stillness.hold_s
+        );
+    }
+    a.damage = session.damage.as_ref().map(|d| d.to_string());
+    a.truth_rmse = compare(&model, &a.rows, &session.truth)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args
+            .file
+            .file_stem()
+            .map_or("session".into(), |s| s.to_string_lossy().into_owned());
+        args.file.with_file_name(format!("{stem}_analysis"))
+    });
+    let t0 = frames[0].timestamp_ns;
+    let secs = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
+    let written = Instant::now();
+    let plot = (!args.no_plot).then(|| {
+        let name = args
+            .file
+            .file_name()
+            .map_or("session".into(), |n| n.to_string_lossy());
+        outputs::Plot {
+            title: format!(
+                "{name}: L5/S1 loads ({})",
+                if offline { "zero-phase" } else { "live filter" }
+            ),
+            limits: config.limits,
+        }
+    });
+    outputs::write(&out, &model, &a, t0, plot.as_ref())?;
+    let written = written.elapsed().as_secs_f64();
+    println!(
+        "{}: {} frames ({} skipped), {} filtering, {:.0} frames/s through the pipeline",
+        args.file.display(),
+        frames.len(),
+        a.skipped,
+        if offline {
+            "zero-phase (paper, 2.5 Hz)"
+        } else {
+            "live"
+        },
+        a.frames_per_s
+    );
+    println!(
+        "wall time {:.2} s: reading {read_s:.2} s, pipeline {:.2} s, writing {written:.2} s",
+        started.elapsed().as_secs_f64(),
+        frames.len() as f64 / a.frames_per_s
+    );
+    println!(
+        "{:>4} {:>9} {:>9} {:>14} {:>14} {:>10} {:>14}",
+        "lift", "start s", "end s", "extension N m", "lateral N m", "twist N m", "compression N"
+    );
+    for (i, l) in a.lifts.iter().enumerate() {
+        println!(
+            "{:>4} {:>9.2} {:>9.2} {:>14.1} {:>14.1} {:>10.1} {:>14.0}",
+            i + 1,
+            secs(l.start_ns),
+            secs(l.end_ns),
+            l.peaks[0],
+            l.peaks[1],
+            l.peaks[2],
+            l.peaks[3]
+        );
+    }
+    if let Some((rmse, peak, n)) = a.truth_rmse {
+        let share = if peak >= 1.0 {
+            format!("{:.2} % of the true peak {peak:.1}", 100.0 * rmse[0] / peak)
+        } else {
+            "true peak below 1 N m".to_string()
+        };
+        println!(
+            "against the session's truth ({n} frames): RMSE extension {:.2} N m ({share}), lateral flexion {:.2}, twist {:.2} N m, compression {:.0} N",
+            rmse[0], rmse[1], rmse[2], rmse[3]
+        );
+    }
+    let starts = a.alerts.iter().filter(|e| e.phase == Phase::Start).count();
+    println!("{starts} alerts; results in {}", out.display());
+    Ok(())
+}

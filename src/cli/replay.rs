@@ -1,0 +1,79 @@
+//! `ergostream replay`.
+
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use clap::Args;
+
+use super::IpcArgs;
+use crate::session::replay::{Replay, ReplayConfig};
+
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// Session file (`.ergo`).
+    pub file: PathBuf,
+    /// Recorded seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// As fast as possible.
+    #[arg(long)]
+    pub fast: bool,
+    /// Start again from the beginning at the end (until Ctrl-C).
+    #[arg(long = "loop")]
+    pub repeat: bool,
+    /// Publish as this subject (default: the recorded one).
+    #[arg(long)]
+    pub subject: Option<u32>,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
+}
+
+/// Width of the progress bar, characters.
+const BAR: usize = 40;
+
+pub fn run(args: &ReplayArgs) -> Result<()> {
+    let config = ReplayConfig {
+        session: args.file.clone(),
+        speed: args.speed,
+        fast: args.fast,
+        repeat: args.repeat,
+        subject: args.subject,
+    };
+    let replay = Replay::open(config, &args.ipc.settings()?)?;
+    if let Some((records, damage)) = replay.damage() {
+        tracing::warn!("{damage}; replaying the {records} records before it");
+    }
+    eprintln!(
+        "replaying {} ({} frames, subject {}) {}",
+        args.file.display(),
+        replay.frames(),
+        replay.subject(),
+        if args.fast {
+            "as fast as possible".to_string()
+        } else {
+            format!("at {}x", args.speed)
+        }
+    );
+    let terminal = std::io::stdout().is_terminal();
+    let mut last_shown = Instant::now();
+    let report = replay.run(None, |done| {
+        if terminal && last_shown.elapsed() > Duration::from_millis(250) {
+            last_shown = Instant::now();
+            let bar = (done * BAR as f64) as usize;
+            print!(
+                "\r[{}{}] {:5.1} %",
+                "#".repeat(bar),
+                " ".repeat(BAR - bar),
+                done * 100.0
+            );
+            let _ = std::io::stdout().flush();
+        }
+    })?;
+    if terminal {
+        println!();
+    }
+    eprintln!("replayed {} frames", report.frames);
+    Ok(())
+}

@@ -1,0 +1,277 @@
+//! An orientation table as a session file.
+
+use std::path::{Path, PathBuf};
+
+use ergostream_proto::{status, HandLoad, ImuFrame};
+
+use super::{derive_rates, parse_map, same_file, Imported, TableError, World, RATE_RANGE_HZ};
+use crate::session::format::{Header, Record, SessionWriter};
+use crate::session::{absent_sensors, opensim, orientation_csv};
+
+/// Table formats `import` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// OpenSim OpenSense orientation table.
+    Sto,
+    /// CSV with the columns in `README.md` (Sessions: CSV import).
+    Csv,
+}
+
+impl Format {
+    /// The format a file's extension names (`.sto`, `.csv`, any letter case).
+    pub fn of(path: &Path) -> Option<Format> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "sto" => Some(Format::Sto),
+            "csv" => Some(Format::Csv),
+            _ => None,
+        }
+    }
+}
+
+/// What to import.
+#[derive(Debug, Clone)]
+pub struct ImportConfig {
+    /// Orientation table (`.sto` or `.csv`).
+    pub table: PathBuf,
+    /// Session file to write (`.ergo`).
+    pub out: PathBuf,
+    /// Default: from the table's extension.
+    pub format: Option<Format>,
+    /// Default: y-up for `.sto`; for CSV its `# world=` comment, else z-up.
+    pub world: Option<World>,
+    /// Column-name map file (`column = sensor` lines).
+    pub map: Option<PathBuf>,
+    /// Frame rate, Hz (default: the table's stated rate, else its time column's).
+    pub rate_hz: Option<f64>,
+    pub subject: u32,
+}
+
+/// Something the importer noticed and went on.
+#[derive(Debug, Clone, Copy)]
+pub enum ImportNotice<'a> {
+    /// Undecodable bytes in the table were replaced.
+    NotUtf8 { file: &'a str },
+    /// Columns that name none of our sensors.
+    Ignored { file: &'a str, columns: &'a [String] },
+    /// Rows closer than a quarter period to the previous one.
+    DuplicateRows { file: &'a str, rows: usize },
+    /// Sensors without a single sample.
+    AbsentSensors {
+        file: &'a str,
+        sensors: &'a [&'static str],
+    },
+}
+
+impl std::fmt::Display for ImportNotice<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ImportNotice::NotUtf8 { file } => write!(
+                f,
+                "{file}: not valid UTF-8; undecodable bytes replaced (a number holding one is refused)"
+            ),
+            ImportNotice::Ignored { file, columns } => {
+                write!(
+                    f,
+                    "{file}: columns without a sensor, ignored: {}",
+                    columns.join(", ")
+                )
+            }
+            ImportNotice::DuplicateRows { file, rows } => write!(
+                f,
+                "{file}: {rows} rows less than a quarter period after the previous one, dropped"
+            ),
+            ImportNotice::AbsentSensors { file, sensors } => write!(
+                f,
+                "warning: {file}: no samples of {}: the pipeline calibrates only with all 16 sensors",
+                sensors.join(", ")
+            ),
+        }
+    }
+}
+
+/// What an import wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportReport {
+    pub frames: usize,
+    pub rate_hz: f64,
+    /// Samples present, those with angular rates derived from the orientations, and
+    /// those without free acceleration (zero).
+    pub samples: usize,
+    pub derived_rates: usize,
+    pub no_free_acc: usize,
+}
+
+/// Why a table was not imported.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("{file}: give --format (sto or csv): the extension does not say")]
+    UnknownFormat { file: String },
+    #[error("--rate: {rate_hz} Hz is outside {}-{} Hz", RATE_RANGE_HZ.start(), RATE_RANGE_HZ.end())]
+    RateOutOfRange { rate_hz: f64 },
+    #[error("{file}: the output would overwrite the input")]
+    SameFile { file: String },
+    #[error("reading {file}")]
+    Read {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Table(#[from] TableError),
+    #[error("{file}: no sample of any sensor: nothing to import")]
+    NoSamples { file: String },
+    #[error("creating {file}")]
+    Create {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("writing {file}")]
+    Write {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Reads the table `config` names and writes its frames (rates derived where it has
+/// none) and hand-load changes as a session; `notice` hears what was skipped or
+/// replaced on the way.
+pub fn import(
+    config: &ImportConfig,
+    mut notice: impl FnMut(ImportNotice<'_>),
+) -> Result<ImportReport, ImportError> {
+    let name = config.table.display().to_string();
+    let Some(format) = config.format.or_else(|| Format::of(&config.table)) else {
+        return Err(ImportError::UnknownFormat { file: name });
+    };
+    if let Some(rate_hz) = config.rate_hz.filter(|r| !RATE_RANGE_HZ.contains(r)) {
+        return Err(ImportError::RateOutOfRange { rate_hz });
+    }
+    let out = config.out.display().to_string();
+    if same_file(&config.table, &config.out) {
+        return Err(ImportError::SameFile { file: out });
+    }
+    let bytes = std::fs::read(&config.table).map_err(|source| ImportError::Read {
+        file: name.clone(),
+        source,
+    })?;
+    let text = String::from_utf8_lossy(&bytes);
+    if matches!(text, std::borrow::Cow::Owned(_)) {
+        notice(ImportNotice::NotUtf8 { file: &name });
+    }
+    let map = match &config.map {
+        Some(p) => {
+            let file = p.display().to_string();
+            let text = std::fs::read_to_string(p).map_err(|source| ImportError::Read {
+                file: file.clone(),
+                source,
+            })?;
+            parse_map(&text, &file)?
+        }
+        None => Vec::new(),
+    };
+    let (subject, rate) = (config.subject, config.rate_hz);
+    let imported = match format {
+        Format::Sto => {
+            let world = config.world.unwrap_or(World::YUp);
+            opensim::read_orientations(&text, &name, world, &map, subject, rate)?
+        }
+        Format::Csv => orientation_csv::read(&text, &name, config.world, &map, subject, rate)?,
+    };
+    let Imported {
+        mut frames,
+        rate_hz,
+        ignored,
+        duplicate_rows,
+        hand_loads,
+    } = imported;
+    if !ignored.is_empty() {
+        notice(ImportNotice::Ignored {
+            file: &name,
+            columns: &ignored,
+        });
+    }
+    if duplicate_rows > 0 {
+        notice(ImportNotice::DuplicateRows {
+            file: &name,
+            rows: duplicate_rows,
+        });
+    }
+    derive_rates(&mut frames, rate_hz);
+    if frames.iter().all(|f| f.valid_mask == 0) {
+        return Err(ImportError::NoSamples { file: name });
+    }
+    let absent = absent_sensors(&frames);
+    if !absent.is_empty() {
+        notice(ImportNotice::AbsentSensors {
+            file: &name,
+            sensors: &absent,
+        });
+    }
+    let header = Header::new(subject, "paper", &format!("import {name}"), rate_hz);
+    write_session(&config.out, &header, &frames, &hand_loads)?;
+    Ok(report(&frames, rate_hz))
+}
+
+/// Writes `frames` with each hand-load change (sensor time ns, kg) before the first
+/// frame after it.
+fn write_session(
+    path: &Path,
+    header: &Header,
+    frames: &[ImuFrame],
+    hand_loads: &[(u64, f64)],
+) -> Result<(), ImportError> {
+    let file = path.display().to_string();
+    let created = std::fs::File::create(path).map_err(|source| ImportError::Create {
+        file: file.clone(),
+        source,
+    })?;
+    let write = || -> std::io::Result<()> {
+        let mut w = SessionWriter::new(std::io::BufWriter::new(created), header)?;
+        let load = |&(timestamp_ns, kg): &(u64, f64)| {
+            Record::HandLoad(HandLoad {
+                timestamp_ns,
+                subject_id: header.subject_id,
+                kg,
+                ..Default::default()
+            })
+        };
+        let mut loads = hand_loads.iter().peekable();
+        for f in frames {
+            while let Some(l) = loads.next_if(|l| l.0 <= f.timestamp_ns) {
+                w.write(&load(l))?;
+            }
+            w.write(&Record::Imu(Box::new(*f)))?;
+        }
+        // Changes on rows dropped after the last frame still end the session's load.
+        for l in loads {
+            w.write(&load(l))?;
+        }
+        w.flush()
+    };
+    write().map_err(|source| ImportError::Write { file, source })
+}
+
+fn report(frames: &[ImuFrame], rate_hz: f64) -> ImportReport {
+    let mut r = ImportReport {
+        frames: frames.len(),
+        rate_hz,
+        samples: 0,
+        derived_rates: 0,
+        no_free_acc: 0,
+    };
+    for f in frames {
+        let present = f
+            .samples
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| f.valid_mask & (1 << i) != 0);
+        for (_, s) in present {
+            r.samples += 1;
+            r.derived_rates += usize::from(s.status & status::GYRO_DERIVED != 0);
+            r.no_free_acc += usize::from(s.status & status::NO_FREE_ACC != 0);
+        }
+    }
+    r
+}
