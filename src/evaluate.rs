@@ -7,43 +7,44 @@
 //! time of the frame that raised the alert minus the time the true value first reached
 //! the level.
 
-use anyhow::{bail, Result};
-use clap::Args;
 use ergostream_proto::N_JOINT_VARIABLES;
 use serde::Serialize;
 
-use crate::cli::BodyArgs;
-use crate::dynamics::{rnea, Data, State};
+use crate::dynamics::RneaError;
 use crate::ingest::FrameCheck;
-use crate::pipeline::loads::L5S1Outputs;
+use crate::model::spec::BodySpec;
+use crate::pipeline::loads::{MissingOutput, TruthLoads};
 use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
-use crate::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline, DEFAULT_FILTER, FILTERS};
+use crate::pipeline::{FilterChoice, Outcome, PipelineConfig, PipelineError, SubjectPipeline};
 use crate::sim::suit::Noise;
-use crate::simulate::{NoiseArg, Session, SimConfig};
+use crate::simulate::{Session, SimConfig, SimError};
 
-#[derive(Debug, Clone, Args)]
-pub struct EvaluateArgs {
-    /// Movement (see `simulate --task`).
-    #[arg(long, default_value = "squat-symmetric-close")]
+/// What to evaluate.
+#[derive(Debug, Clone)]
+pub struct EvaluateConfig {
+    /// Movement (see [`crate::sim::tasks::ALL_TASKS`]).
     pub task: String,
-    #[arg(long, value_enum, default_value = "typical")]
-    pub noise: NoiseArg,
-    /// paper, butterworth-fast or sg-gyro.
-    #[arg(long, default_value = DEFAULT_FILTER)]
-    pub filter: String,
+    pub noise: Noise,
+    pub filter: FilterChoice,
     /// Repetitions of the task.
-    #[arg(long, default_value_t = 1)]
     pub repetitions: u32,
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Mass carried in the lifting tasks, kg.
-    #[arg(long, default_value_t = 10.0)]
     pub load_kg: f64,
-    /// Print one JSON object instead of a table.
-    #[arg(long)]
-    pub json: bool,
-    #[command(flatten)]
-    pub body: BodyArgs,
+    pub body: BodySpec,
+}
+
+/// Why an evaluation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluateError {
+    #[error("setting up the simulation")]
+    Simulation(#[from] SimError),
+    #[error("setting up the pipeline")]
+    Pipeline(#[from] PipelineError),
+    #[error("the model")]
+    Model(#[from] MissingOutput),
+    #[error("inverse dynamics")]
+    Dynamics(#[from] RneaError),
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -117,38 +118,30 @@ impl Series {
     }
 }
 
-pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
-    let Some(filter) = filter_choice(&args.filter) else {
-        let names: Vec<&str> = FILTERS.iter().map(|f| f.name).collect();
-        bail!("unknown filter `{}` (known: {})", args.filter, names.join(", "));
-    };
-    let noise = match args.noise {
-        NoiseArg::None => Noise::None,
-        NoiseArg::Typical => Noise::Typical,
-    };
-    let sim_args = SimConfig::offline(&args.task, noise, args.seed, args.body.spec()?);
-    let mut session = Session::new(&sim_args)?;
+pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
+    let filter = config.filter;
+    let sim_config = SimConfig::offline(&config.task, config.noise, config.seed, config.body.clone());
+    let mut session = Session::new(&sim_config)?;
     for l in &mut session.movement.loads {
-        l.2 = args.load_kg;
+        l.2 = config.load_kg;
     }
     let model = session.model.clone();
-    let config = PipelineConfig {
+    let pipeline_config = PipelineConfig {
         filter,
         ..PipelineConfig::default()
     };
-    let mut pipeline = SubjectPipeline::new(&model, config)?;
-    let l5s1 = L5S1Outputs::find(&model)?;
+    let mut pipeline = SubjectPipeline::new(&model, pipeline_config)?;
     let delay_frames = (pipeline.delay_ns as f64 * 1e-9 * 100.0).round() as usize;
-    let frames = (session.movement.duration_s() * 100.0).round() as u64 * u64::from(args.repetitions.max(1));
+    let frames =
+        (session.movement.duration_s() * 100.0).round() as u64 * u64::from(config.repetitions.max(1));
     // Truth history: q and L5/S1 values per frame.
     let mut truth_q: Vec<[f64; N_JOINT_VARIABLES]> = Vec::with_capacity(frames as usize);
     let mut truth_l5s1: Vec<[f64; 4]> = Vec::with_capacity(frames as usize);
-    let mut truth_state = State::new(&model);
-    let mut truth_data = Data::new(&model);
+    let mut truth_loads = TruthLoads::new(&model)?;
     let mut truth_monitor = Monitor::new(Limits {
         min_duration_s: 0.0,
         hysteresis: 0.0,
-        ..config.limits
+        ..pipeline_config.limits
     });
     let mut true_onsets: Vec<(u64, Quantity, u32)> = Vec::new();
     let mut raised: Vec<(u64, Quantity, u32)> = Vec::new();
@@ -168,14 +161,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
         let t_ns = 1_000_000_000 + k * period_ns;
         let (frame, truth) = session.step(0, k, t_ns)?;
         let truth = *truth;
-        truth_state.q.copy_from_slice(&truth.q);
-        truth_state.qd.copy_from_slice(&truth.qd);
-        truth_state.qdd.copy_from_slice(&truth.qdd);
-        truth_state.base.linear_acc_in_frame0 = truth.base_acc_frame0.into();
-        truth_state.hand_load_kg = truth.hand_load_kg;
-        rnea(&model, &mut truth_data, &truth_state)?;
-        let m = l5s1.moments(&truth_data);
-        let tv = [m[0], m[1], m[2], l5s1.compression(&truth_data)];
+        let tv = truth_loads.process(&model, &truth)?.values();
         truth_q.push(truth.q);
         truth_l5s1.push(tv);
         for a in truth_monitor.push(truth.timestamp_ns, k, tv) {
@@ -201,7 +187,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
             }
             Outcome::WaitingForNPose(..) => {}
             Outcome::Output | Outcome::Recalibrated { .. } | Outcome::RecalibrationRefused { .. } => {
-                for (a, b) in pipeline.q_raw.iter().zip(&truth.q) {
+                for (a, b) in pipeline.raw.q.iter().zip(&truth.q) {
                     raw_max = raw_max.max((a - b).abs());
                 }
                 if pipeline.flags & ergostream_proto::flags::WARMING_UP != 0 || (k as usize) < delay_frames {
@@ -216,9 +202,9 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
                     }
                 }
                 let est = [
-                    pipeline.l5s1_moments[0],
-                    pipeline.l5s1_moments[1],
-                    pipeline.l5s1_moments[2],
+                    pipeline.data.named[0],
+                    pipeline.data.named[1],
+                    pipeline.data.named[2],
                     pipeline.compression_n,
                 ];
                 for (s, (e, t)) in axes.iter_mut().zip(est.iter().zip(&truth_l5s1[j])) {
@@ -260,9 +246,9 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
         })
         .collect::<Vec<_>>();
     Ok(Report {
-        task: args.task.clone(),
+        task: config.task.clone(),
         filter: filter.name.into(),
-        noise: format!("{:?}", args.noise).to_lowercase(),
+        noise: format!("{:?}", config.noise).to_lowercase(),
         frames,
         filter_delay_ms: pipeline.delay_ns as f64 * 1e-6,
         raw_angle_max_error_rad: raw_max,
@@ -279,58 +265,4 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<Report> {
         alert_onset_ms: onset_ms,
         calibration_heading_error_deg: heading_error,
     })
-}
-
-/// Prints `report` as a table.
-pub fn print(report: &Report) {
-    println!(
-        "{} | filter {} ({:.1} ms delay) | noise {} | {} frames",
-        report.task, report.filter, report.filter_delay_ms, report.noise, report.frames
-    );
-    println!(
-        "raw joint-angle error (before filtering): max {:.2e} rad; calibration heading error {:+.2} deg",
-        report.raw_angle_max_error_rad, report.calibration_heading_error_deg
-    );
-    println!("filtered joint-angle RMSE, deg:");
-    for (name, rmse) in &report.joint_angle_rmse_rad {
-        println!("  {name:<16} {:8.3}", rmse.to_degrees());
-    }
-    println!(
-        "{:<16} {:>9} {:>11} {:>10} {:>10} {:>10} {:>10}",
-        "L5/S1", "RMSE", "peak error", "true max", "est. max", "true min", "est. min"
-    );
-    for a in &report.l5s1 {
-        println!(
-            "  {:<14} {:9.2} {:11.2} {:10.1} {:10.1} {:10.1} {:10.1}",
-            a.name, a.rmse, a.peak_error, a.true_peak, a.estimated_peak, a.true_min, a.estimated_min
-        );
-    }
-    println!(
-        "extension RMSE: {}; alerts: {} true, {} raised; onset delay {}",
-        report
-            .extension_rmse_fraction
-            .map_or("n/a (true peak below 1 N m)".to_string(), |f| format!(
-                "{:.2} % of the true peak",
-                f * 100.0
-            )),
-        report.alerts_true,
-        report.alerts_raised,
-        if report.alert_onset_ms.is_empty() {
-            "n/a".to_string()
-        } else {
-            let max = report.alert_onset_ms.iter().copied().fold(f64::MIN, f64::max);
-            let mean = report.alert_onset_ms.iter().sum::<f64>() / report.alert_onset_ms.len() as f64;
-            format!("mean {mean:.0} ms, max {max:.0} ms")
-        }
-    );
-}
-
-pub fn run(args: &EvaluateArgs) -> Result<()> {
-    let report = evaluate(args)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print(&report);
-    }
-    Ok(())
 }

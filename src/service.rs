@@ -189,7 +189,7 @@ pub fn fill_outputs(p: &SubjectPipeline, frame: &ImuFrame, joints: &mut JointFra
     joints.q.copy_from_slice(&p.state.q);
     joints.qd.copy_from_slice(&p.state.qd);
     joints.qdd.copy_from_slice(&p.state.qdd);
-    for (r, s) in joints.residual_rad.iter_mut().zip(&p.solver.residual) {
+    for (r, s) in joints.residual_rad.iter_mut().zip(&p.kinematics.solver.residual) {
         *r = *s;
     }
     joints.base_acc_frame0 = p.state.base.linear_acc_in_frame0.into();

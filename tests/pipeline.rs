@@ -1,34 +1,23 @@
 //! The live pipeline in one process: accuracy against the simulator's truth, alerts,
 //! bad input, re-calibration.
 
-use ergostream::evaluate::{evaluate, EvaluateArgs};
+use ergostream::evaluate::{evaluate, EvaluateConfig};
 use ergostream::ingest::{FrameCheck, Rejection};
 use ergostream::model::spec::BodySpec;
-use ergostream::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
+use ergostream::pipeline::{filter_choice, Outcome, PipelineConfig, SubjectPipeline};
 use ergostream::sim::suit::Noise;
-use ergostream::simulate::{NoiseArg, Session, SimConfig};
+use ergostream::simulate::{Session, SimConfig};
 use ergostream_proto::{flags, ImuFrame, SensorSite};
 
-fn body() -> ergostream::cli::BodyArgs {
-    use clap::Parser;
-    #[derive(Parser)]
-    struct P {
-        #[command(flatten)]
-        body: ergostream::cli::BodyArgs,
-    }
-    P::parse_from(["test"]).body
-}
-
-fn eval(task: &str, noise: NoiseArg, filter: &str) -> ergostream::evaluate::Report {
-    evaluate(&EvaluateArgs {
+fn eval(task: &str, noise: Noise, filter: &str) -> ergostream::evaluate::Report {
+    evaluate(&EvaluateConfig {
         task: task.into(),
         noise,
-        filter: filter.into(),
+        filter: filter_choice(filter).unwrap(),
         repetitions: 1,
         seed: 1,
         load_kg: 10.0,
-        json: false,
-        body: body(),
+        body: BodySpec::default(),
     })
     .unwrap()
 }
@@ -36,7 +25,7 @@ fn eval(task: &str, noise: NoiseArg, filter: &str) -> ergostream::evaluate::Repo
 #[test]
 fn noise_free_angles_are_exact() {
     for task in ["squat-asymmetric-close", "random"] {
-        let r = eval(task, NoiseArg::None, "sg-gyro");
+        let r = eval(task, Noise::None, "sg-gyro");
         assert!(
             r.raw_angle_max_error_rad <= 1e-6,
             "{task}: {:e}",
@@ -55,7 +44,7 @@ fn noise_free_angles_are_exact() {
 #[test]
 fn default_pipeline_meets_its_accuracy_figures() {
     for task in ergostream::sim::tasks::PAPER_TASKS {
-        let r = eval(task, NoiseArg::Typical, ergostream::pipeline::DEFAULT_FILTER);
+        let r = eval(task, Noise::Typical, ergostream::pipeline::DEFAULT_FILTER);
         assert!(r.filter_delay_ms <= 50.0, "{task}: {}", r.filter_delay_ms);
         let fraction = r.extension_rmse_fraction.unwrap();
         assert!(fraction <= 0.05, "{task}: {fraction}");
@@ -79,7 +68,7 @@ fn default_pipeline_meets_its_accuracy_figures() {
 
 #[test]
 fn standing_raises_no_alert() {
-    let r = eval("stand", NoiseArg::Typical, ergostream::pipeline::DEFAULT_FILTER);
+    let r = eval("stand", Noise::Typical, ergostream::pipeline::DEFAULT_FILTER);
     assert_eq!(r.alerts_raised, 0);
     assert_eq!(r.alerts_true, 0);
 }
@@ -107,7 +96,7 @@ fn run_edited(
             Err(r) => out.push((k, Err(r), 0, f64::NAN)),
             Ok(()) => {
                 let o = p.process(&model, &frame).unwrap();
-                let ext = p.l5s1_moments[0];
+                let ext = p.data.named[0];
                 out.push((k, Ok(o), p.flags, ext));
             }
         }

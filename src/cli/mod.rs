@@ -1,5 +1,7 @@
 //! Command-line interface: argument types and the commands they run.
 
+mod evaluate;
+
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -58,7 +60,7 @@ pub enum Command {
     /// Publish a control message (calibrate) or a hand load to the service.
     Send(crate::send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
-    Evaluate(crate::evaluate::EvaluateArgs),
+    Evaluate(evaluate::EvaluateArgs),
 }
 
 /// Where processes meet over iceoryx2.
@@ -216,7 +218,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Run(args) => crate::service::run(&args),
         Command::Evaluate(args) => {
             quiet_on_closed_pipe();
-            crate::evaluate::run(&args)
+            evaluate::run(&args)
         }
         Command::Send(args) => crate::send::run(&args),
         Command::Record(args) => crate::session::record::run(&args),

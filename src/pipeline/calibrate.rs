@@ -1,14 +1,15 @@
 //! Sensor-to-segment calibration from a still N-pose.
 //!
 //! While the subject stands still in the N-pose (all joint angles zero), each sensor's
-//! measured orientation `world_R_sensor` equals `world_R_frame0 · frame0_R_f(0) ·
-//! f_R_sensor`. The tilt of `world_R_frame0` is known (upright, frame-0 y up); its
+//! measured orientation `world_from_sensor` equals `world_from_frame0 ·
+//! frame0_from_f(0) · f_from_sensor`. The tilt of `world_from_frame0` is known
+//! (upright, frame-0 y up); its
 //! heading is not observable from one still pose, so it is taken as the circular mean
 //! of the headings the sensors imply when their mounting rotations are assumed to be
 //! zero. Misalignments about the vertical average out over the 16 sensors (an error
 //! of `h` in the heading mixes a fraction `sin h` of the sagittal moments into the
 //! lateral ones). The mounting rotation of each sensor then follows exactly:
-//! `f_R_sensor = frame0_R_f(0)^T · world_R_frame0^T · world_R_sensor`. Gyroscope biases
+//! `f_from_sensor = frame0_from_f(0)^T · world_from_frame0^T · world_from_sensor`. Gyroscope biases
 //! are the mean rates over the still window.
 
 use ergostream_proto::{status, ImuFrame, SensorSite, N_SENSORS};
@@ -48,7 +49,7 @@ impl Default for StillnessConfig {
 /// The result: how each sensor sits on its segment.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
-    /// `f_R_sensor` per sensor (index = [`SensorSite`]).
+    /// `f_from_sensor` per sensor (index = [`SensorSite`]), f the sensor's frame.
     pub mount: [Matrix3<f64>; N_SENSORS],
     /// Gyroscope bias per sensor, sensor frame, rad/s.
     pub gyro_bias: [Vector3<f64>; N_SENSORS],
@@ -62,7 +63,7 @@ pub struct Calibration {
 #[derive(Debug, Clone)]
 pub struct Calibrator {
     config: StillnessConfig,
-    /// `frame0_R_f(0)` of each sensor's frame.
+    /// `frame0_from_f` of each sensor's frame f at zero joint angles.
     neutral: [Matrix3<f64>; N_SENSORS],
     frames_needed: usize,
     count: usize,
@@ -168,22 +169,24 @@ impl Calibrator {
         }
         self.armed = false;
         self.count = 0;
-        let world_r_sensor: [Matrix3<f64>; N_SENSORS] = std::array::from_fn(|i| {
+        let world_from_sensor: [Matrix3<f64>; N_SENSORS] = std::array::from_fn(|i| {
             let m = self.quat_sum[i].normalize();
             let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(m[0], m[1], m[2], m[3]));
             *q.to_rotation_matrix().matrix()
         });
         let (mut sin_sum, mut cos_sum) = (0.0, 0.0);
-        for (r, neutral) in world_r_sensor.iter().zip(&self.neutral) {
+        for (r, neutral) in world_from_sensor.iter().zip(&self.neutral) {
             // Frame-0 z (forward) in the world, if the sensor sat exactly on its frame.
             let forward = r * neutral.transpose() * Vector3::z();
             sin_sum += forward.y;
             cos_sum += forward.x;
         }
         let heading_rad = sin_sum.atan2(cos_sum);
-        let w0 = world_from_frame0(heading_rad);
+        let world_from_frame0 = world_from_frame0(heading_rad);
         Some(Calibration {
-            mount: std::array::from_fn(|i| self.neutral[i].transpose() * w0.transpose() * world_r_sensor[i]),
+            mount: std::array::from_fn(|i| {
+                self.neutral[i].transpose() * world_from_frame0.transpose() * world_from_sensor[i]
+            }),
             gyro_bias: std::array::from_fn(|i| self.gyro_sum[i] / self.samples[i] as f64),
             heading_rad,
             timestamp_ns: frame.timestamp_ns,
@@ -191,7 +194,61 @@ impl Calibrator {
     }
 }
 
-/// `world_R_sensor` of a sample as a rotation matrix.
+/// What one frame did to the calibration (see [`Calibrator::process`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CalibrationStep {
+    /// No calibration yet: frames still so far, frames needed.
+    Waiting(usize, usize),
+    /// The first calibration, from the still window that ended with this frame; the
+    /// subject faces `heading_rad` (from world x toward world y).
+    First { heading_rad: f64 },
+    /// The calibration in use stays.
+    Kept,
+    /// A requested re-calibration replaced the calibration in use.
+    Recalibrated { heading_rad: f64 },
+    /// A requested re-calibration found a still window that is not the N-pose (largest
+    /// joint angle `max_angle_rad` under the current calibration); it keeps waiting.
+    Refused { max_angle_rad: f64 },
+}
+
+/// Largest joint angle (rad, under the current calibration) a still window may show to
+/// be taken as the N-pose when re-calibrating.
+pub const RECALIBRATION_MAX_ANGLE_RAD: f64 = 0.35;
+
+impl Calibrator {
+    /// The calibration stage: feeds one checked frame and updates `current`, the
+    /// calibration in use. `q` holds the joint angles (rad) of the last frame under
+    /// `current`: under it an N-pose has all angles near zero, so a still window in
+    /// another posture (holding a box while bent) is refused as a re-calibration.
+    pub fn process(
+        &mut self,
+        frame: &ImuFrame,
+        q: &[f64],
+        current: &mut Option<Calibration>,
+    ) -> CalibrationStep {
+        let Some(c) = self.push(frame) else {
+            if current.is_none() {
+                let (n, need) = self.progress();
+                return CalibrationStep::Waiting(n, need);
+            }
+            return CalibrationStep::Kept;
+        };
+        let heading_rad = c.heading_rad;
+        if current.is_none() {
+            *current = Some(c);
+            return CalibrationStep::First { heading_rad };
+        }
+        let max_angle_rad = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if max_angle_rad > RECALIBRATION_MAX_ANGLE_RAD {
+            self.request();
+            return CalibrationStep::Refused { max_angle_rad };
+        }
+        *current = Some(c);
+        CalibrationStep::Recalibrated { heading_rad }
+    }
+}
+
+/// `world_from_sensor` of a sample as a rotation matrix.
 pub fn sample_rotation(wxyz: &[f32; 4]) -> Matrix3<f64> {
     let q = nalgebra::Quaternion::new(wxyz[0] as f64, wxyz[1] as f64, wxyz[2] as f64, wxyz[3] as f64);
     *Rotation3::from(UnitQuaternion::from_quaternion(q)).matrix()

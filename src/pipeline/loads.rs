@@ -14,7 +14,9 @@
 //! lateral and twist moments are not converted into compression; shear is not
 //! reported.
 
-use crate::dynamics::Data;
+use ergostream_proto::TruthFrame;
+
+use crate::dynamics::{rnea, Data, RneaError, State};
 use crate::model::Model;
 
 /// Erector-spinae moment arm about the L5/S1 disc, m (Chaffin et al. 2006).
@@ -27,6 +29,23 @@ pub struct L5S1Outputs {
     pub moments: [usize; 3],
     /// Frame whose x axis runs up the trunk, with the L5/S1 force.
     pub trunk_frame: usize,
+}
+
+/// The L5/S1 quantities of one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct L5S1 {
+    /// Extension, lateral flexion, twist, N m.
+    pub moments_nm: [f64; 3],
+    /// Disc compression, N.
+    pub compression_n: f64,
+}
+
+impl L5S1 {
+    /// In the monitor's order: extension, lateral flexion, twist (N m), compression (N).
+    pub fn values(&self) -> [f64; 4] {
+        let [e, l, t] = self.moments_nm;
+        [e, l, t, self.compression_n]
+    }
 }
 
 /// Why a model lacks the L5/S1 outputs.
@@ -59,5 +78,43 @@ impl L5S1Outputs {
     pub fn compression(&self, data: &Data) -> f64 {
         let extension = data.named[self.moments[0]];
         extension.max(0.0) / ERECTOR_MOMENT_ARM_M + data.force[self.trunk_frame].x
+    }
+
+    /// The loads stage: Newton–Euler for `state` into `data`, then the L5/S1 quantities.
+    pub fn process(&self, model: &Model, state: &State, data: &mut Data) -> Result<L5S1, RneaError> {
+        rnea(model, data, state)?;
+        Ok(L5S1 {
+            moments_nm: self.moments(data),
+            compression_n: self.compression(data),
+        })
+    }
+}
+
+/// Loads of truth frames (the simulator's, or a session's truth records), through the
+/// same loads stage as the estimates.
+pub struct TruthLoads {
+    l5s1: L5S1Outputs,
+    state: State,
+    data: Data,
+}
+
+impl TruthLoads {
+    pub fn new(model: &Model) -> Result<Self, MissingOutput> {
+        Ok(TruthLoads {
+            l5s1: L5S1Outputs::find(model)?,
+            state: State::new(model),
+            data: Data::new(model),
+        })
+    }
+
+    /// Newton–Euler on the true angles, rates, accelerations, base acceleration (frame
+    /// 0; the base does not turn) and hand load; the L5/S1 quantities.
+    pub fn process(&mut self, model: &Model, truth: &TruthFrame) -> Result<L5S1, RneaError> {
+        self.state.q.copy_from_slice(&truth.q);
+        self.state.qd.copy_from_slice(&truth.qd);
+        self.state.qdd.copy_from_slice(&truth.qdd);
+        self.state.base.linear_acc_in_frame0 = truth.base_acc_frame0.into();
+        self.state.hand_load_kg = truth.hand_load_kg;
+        self.l5s1.process(model, &self.state, &mut self.data)
     }
 }

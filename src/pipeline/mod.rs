@@ -1,25 +1,51 @@
-//! The per-subject pipeline: IMU frame → calibrated segment orientations → joint
-//! angles and rates → filtered angles, rates and accelerations → Newton–Euler loads →
-//! L5/S1 compression → threshold monitor. Everything is allocated in
-//! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing.
+//! The per-subject pipeline, as a chain of stages with typed inputs and outputs:
+//!
+//! 1. [`calibrate`]: IMU frames → the sensor-to-segment [`calibrate::Calibration`]
+//!    (from a still N-pose).
+//! 2. [`kinematics`]: an IMU frame and the calibration → [`kinematics::RawKinematics`]
+//!    (closed-form joint angles, gyroscope joint rates, right-foot signals, flags).
+//! 3. Filtering into a [`dynamics::State`](crate::dynamics::State): [`causal`] frame by
+//!    frame (delayed, with warm-up and gap flags), or [`zero_phase`] over a whole
+//!    stretch of a recording; both derive the base motion with [`base`].
+//! 4. [`loads`]: the state → Newton–Euler results ([`Data`]) and the
+//!    [`loads::L5S1`] moments and compression.
+//! 5. [`monitor`]: the L5/S1 quantities → alert events.
+//!
+//! Two assemblies of these stages: [`SubjectPipeline`], live (everything allocated in
+//! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing), and
+//! [`offline::OfflinePipeline`], over a recording with the zero-phase filter.
+//! [`recording`] runs either over a whole recording.
+//!
+//! Names of frames and rotations: a rotation taking frame-b coordinates to frame a is
+//! `a_from_b` (`world_from_segment`); a vector is `<quantity>_in_<frame>`
+//! (`acc_in_frame0`).
 
 pub mod angles;
+pub mod base;
 pub mod calibrate;
+pub mod causal;
 pub mod filter;
+pub mod kinematics;
 pub mod loads;
 pub mod monitor;
+pub mod offline;
+pub mod recording;
+pub mod zero_phase;
 
-use ergostream_proto::{flags, status, ImuFrame, SensorSite};
-use nalgebra::{Matrix3, Vector3};
+use ergostream_proto::{flags, ImuFrame};
 
-use crate::dynamics::{forward_kinematics, rnea, Data, Pose, RneaError, State, STANDARD_GRAVITY};
-use crate::model::sensors::{frame_sensors, sensor_placement, world_from_frame0};
+use crate::dynamics::{Data, RneaError, State};
 use crate::model::Model;
-use angles::{AnglePlan, AngleSolver, PlanError};
-use calibrate::{sample_rotation, Calibration, Calibrator, StillnessConfig};
-use filter::{ChannelFilter, FilterError, FilterKind};
+use angles::PlanError;
+use calibrate::{Calibration, CalibrationStep, Calibrator, StillnessConfig};
+use causal::CausalFilter;
+use filter::{FilterError, FilterKind};
+use kinematics::{Kinematics, RawKinematics};
 use loads::{L5S1Outputs, MissingOutput};
 use monitor::{Alert, Limits, Monitor, MAX_EVENTS_PER_FRAME};
+
+pub use base::base_from_foot;
+pub use calibrate::RECALIBRATION_MAX_ANGLE_RAD;
 
 /// A named way of getting angles, rates and accelerations.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,15 +57,23 @@ pub struct FilterChoice {
     pub about: &'static str,
 }
 
+/// The paper's low-pass: a Butterworth of this order ...
+pub const PAPER_ORDER: usize = 6;
+/// ... at this cut-off, Hz.
+pub const PAPER_CUTOFF_HZ: f64 = 2.5;
+
+/// The paper's low-pass as a causal filter.
+pub const PAPER_FILTER: FilterKind = FilterKind::Butterworth {
+    order: PAPER_ORDER,
+    cutoff_hz: PAPER_CUTOFF_HZ,
+};
+
 /// The filters on offer. The default ([`DEFAULT_FILTER`]) was chosen with
 /// `ergostream evaluate` (README, "Accuracy").
 pub const FILTERS: [FilterChoice; 3] = [
     FilterChoice {
         name: "paper",
-        kind: FilterKind::Butterworth {
-            order: 6,
-            cutoff_hz: 2.5,
-        },
+        kind: PAPER_FILTER,
         rates_from_gyro: false,
         about:
             "the paper's 6th-order Butterworth at 2.5 Hz on the angles, rates by differences (~256 ms delay)",
@@ -65,24 +99,6 @@ pub const DEFAULT_FILTER: &str = "sg-gyro";
 
 pub fn filter_choice(name: &str) -> Option<FilterChoice> {
     FILTERS.iter().copied().find(|f| f.name == name)
-}
-
-/// The base boundary condition from the right-foot sensor: its acceleration minus
-/// gravity `acc_at_sensor` (m/s^2), angular velocity `w` (rad/s) and acceleration `wd`
-/// (rad/s^2), all in frame 0, with the sensor at `sensor_in_frame0` (m). The
-/// acceleration is moved from the sensor to the frame-0 origin.
-pub fn base_from_foot(
-    acc_at_sensor: Vector3<f64>,
-    w: Vector3<f64>,
-    wd: Vector3<f64>,
-    sensor_in_frame0: Vector3<f64>,
-) -> crate::dynamics::BaseMotion {
-    let p = sensor_in_frame0;
-    crate::dynamics::BaseMotion {
-        linear_acc_in_frame0: acc_at_sensor - wd.cross(&p) - w.cross(&w.cross(&p)),
-        angular_vel_in_frame0: w,
-        angular_acc_in_frame0: wd,
-    }
 }
 
 /// How the pipeline of one subject runs.
@@ -147,40 +163,47 @@ pub enum Outcome {
     RecalibrationRefused { max_angle_rad: f64 },
 }
 
-/// Largest joint angle (rad, under the current calibration) a still window may show to
-/// be taken as the N-pose when re-calibrating.
-pub const RECALIBRATION_MAX_ANGLE_RAD: f64 = 0.35;
+/// Checks a model against the wire format's sizes and the configuration's limits;
+/// finds the L5/S1 outputs.
+fn check_model(model: &Model, config: &PipelineConfig) -> Result<L5S1Outputs, PipelineError> {
+    if model.nv() != ergostream_proto::N_JOINT_VARIABLES {
+        return Err(PipelineError::Variables(model.nv()));
+    }
+    config.limits.validate()?;
+    let l5s1 = L5S1Outputs::find(model)?;
+    if model.outputs.len() != ergostream_proto::N_NAMED_OUTPUTS || l5s1.moments != [0, 1, 2] {
+        return Err(PipelineError::Outputs(model.outputs.len()));
+    }
+    Ok(l5s1)
+}
 
-/// One subject's pipeline state.
+/// The raw kinematics stage for `model`, checked against the wire format.
+fn kinematics_stage(model: &Model, rates_from_gyro: bool) -> Result<Kinematics, PipelineError> {
+    let kinematics = Kinematics::new(model, rates_from_gyro)?;
+    let groups = kinematics.solver.plan.n_groups();
+    if groups != ergostream_proto::N_JOINT_GROUPS {
+        return Err(PipelineError::Groups(groups));
+    }
+    Ok(kinematics)
+}
+
+/// The live assembly of one subject: calibration → raw kinematics → causal filter →
+/// loads → monitor, frame by frame.
 pub struct SubjectPipeline {
     pub config: PipelineConfig,
     calibrator: Calibrator,
     pub calibration: Option<Calibration>,
-    pub solver: AngleSolver,
-    /// Measured frames and the sensors that can measure them, preferred first.
-    frame_sites: Vec<(usize, [Option<SensorSite>; 2])>,
-    mask: Vec<bool>,
-    world_r: Vec<Matrix3<f64>>,
-    world_omega: Vec<Vector3<f64>>,
-    /// Unfiltered joint angles (rad) and gyroscope joint rates (rad/s).
-    pub q_raw: Vec<f64>,
-    pub qd_raw: Vec<f64>,
-    base_raw: [f64; 6],
-    angle_filter: ChannelFilter,
-    rate_filter: ChannelFilter,
-    base_filter: ChannelFilter,
-    /// Filter outputs (value, rate, acceleration) for the angles and the joint rates.
-    angle_out: [Vec<f64>; 3],
-    rate_out: [Vec<f64>; 3],
-    base_out: [[f64; 6]; 3],
-    /// Right-foot sensor position in frame 0, m.
-    foot_sensor_in_frame0: Vector3<f64>,
-    /// Filtered state and its Newton–Euler results.
+    pub kinematics: Kinematics,
+    /// The raw kinematics stage's output.
+    pub raw: RawKinematics,
+    filter: CausalFilter,
+    /// The filter's output: the state the loads describe.
     pub state: State,
-    pub data: Data,
     l5s1: L5S1Outputs,
-    /// L5/S1 (extension, lateral flexion, twist) N m and compression N of the last output.
-    pub l5s1_moments: [f64; 3],
+    /// The loads stage's Newton–Euler results; `named[0..3]` are the L5/S1 extension,
+    /// lateral flexion and twist, N m.
+    pub data: Data,
+    /// L5/S1 compression of the last output, N.
     pub compression_n: f64,
     pub monitor: Monitor,
     alerts: [Option<Alert>; MAX_EVENTS_PER_FRAME],
@@ -189,13 +212,8 @@ pub struct SubjectPipeline {
     /// Sensor time the last output describes (frame time minus the filter delay), ns.
     pub estimate_time_ns: u64,
     pub delay_ns: u64,
-    last: Option<(u64, u64)>,
-    frames_since_reset: u64,
-    warm_frames: u64,
-    filled_in_window: u64,
-    /// Stop after the raw angles, rates and base signals (offline analysis filters
-    /// them itself).
-    raw_only: bool,
+    /// Sequence number of the last frame processed since the filters last started.
+    last_sequence: Option<u64>,
     /// Pending hand-load changes (sensor time ns, kg), applied when the estimate time
     /// reaches them.
     load_schedule: [(u64, f64); 8],
@@ -204,78 +222,29 @@ pub struct SubjectPipeline {
 
 impl SubjectPipeline {
     pub fn new(model: &Model, config: PipelineConfig) -> Result<Self, PipelineError> {
-        if model.nv() != ergostream_proto::N_JOINT_VARIABLES {
-            return Err(PipelineError::Variables(model.nv()));
-        }
-        config.limits.validate()?;
-        let l5s1 = L5S1Outputs::find(model)?;
-        if model.outputs.len() != ergostream_proto::N_NAMED_OUTPUTS || l5s1.moments != [0, 1, 2] {
-            return Err(PipelineError::Outputs(model.outputs.len()));
-        }
-        let sites = frame_sensors(model);
-        let measured: Vec<usize> = sites.iter().map(|(f, _)| *f).collect();
-        let plan = AnglePlan::new(model, &measured)?;
-        if plan.n_groups() != ergostream_proto::N_JOINT_GROUPS {
-            return Err(PipelineError::Groups(plan.n_groups()));
-        }
-        let nv = model.nv();
-        let kind = config.filter.kind;
-        let angle_filter = ChannelFilter::new(kind, nv, config.rate_hz)?;
-        let delay_samples = angle_filter.delay_samples();
+        let l5s1 = check_model(model, &config)?;
+        let kinematics = kinematics_stage(model, config.filter.rates_from_gyro)?;
+        let filter = CausalFilter::new(model, config.filter, config.rate_hz)?;
         Ok(SubjectPipeline {
             calibrator: Calibrator::new(model, config.stillness, config.rate_hz),
             calibration: None,
-            solver: AngleSolver::new(model, plan),
-            frame_sites: sites
-                .iter()
-                .map(|(f, s)| (*f, [s.first().copied(), s.get(1).copied()]))
-                .collect(),
-            mask: vec![false; model.n_frames()],
-            world_r: vec![Matrix3::identity(); model.n_frames()],
-            world_omega: vec![Vector3::zeros(); model.n_frames()],
-            q_raw: vec![0.0; nv],
-            qd_raw: vec![0.0; nv],
-            // Until the right-foot sensor is seen: a flat foot at rest (gravity up, frame 0).
-            base_raw: [0.0, STANDARD_GRAVITY, 0.0, 0.0, 0.0, 0.0],
-            angle_filter,
-            rate_filter: ChannelFilter::new(kind, nv, config.rate_hz)?,
-            base_filter: ChannelFilter::new(kind, 6, config.rate_hz)?,
-            angle_out: [vec![0.0; nv], vec![0.0; nv], vec![0.0; nv]],
-            rate_out: [vec![0.0; nv], vec![0.0; nv], vec![0.0; nv]],
-            base_out: [[0.0; 6]; 3],
-            foot_sensor_in_frame0: {
-                let (frame, p) = sensor_placement(model, SensorSite::RightFoot);
-                debug_assert_eq!(frame, 0);
-                p
-            },
+            kinematics,
+            raw: RawKinematics::new(model),
+            delay_ns: (filter.delay_samples() / config.rate_hz * 1e9).round() as u64,
+            filter,
             state: State::new(model),
-            data: Data::new(model),
             l5s1,
-            l5s1_moments: [0.0; 3],
+            data: Data::new(model),
             compression_n: 0.0,
             monitor: Monitor::new(config.limits),
             alerts: [None; MAX_EVENTS_PER_FRAME],
             flags: 0,
             estimate_time_ns: 0,
-            delay_ns: (delay_samples / config.rate_hz * 1e9).round() as u64,
-            last: None,
-            frames_since_reset: 0,
-            warm_frames: (2.0 * delay_samples).ceil() as u64 + 1,
-            filled_in_window: 0,
-            raw_only: false,
+            last_sequence: None,
             load_schedule: [(0, 0.0); 8],
             load_pending: 0,
             config,
         })
-    }
-
-    /// A pipeline that stops each frame after calibration, the raw joint angles and the
-    /// raw base signals ([`Self::q_raw`], [`Self::base_raw`]): for offline analysis,
-    /// which filters whole recordings and differentiates the filtered angles.
-    pub fn raw_only(mut self) -> Self {
-        self.raw_only = true;
-        self.config.filter.rates_from_gyro = false;
-        self
     }
 
     /// Calibrate again at the next still N-pose (the current calibration stays in use
@@ -296,17 +265,6 @@ impl SubjectPipeline {
         self.load_pending += 1;
     }
 
-    /// The last frame's unfiltered base measurement: frame-0 acceleration minus gravity
-    /// at the foot sensor (m/s^2) and angular velocity (rad/s), frame 0.
-    pub fn base_raw(&self) -> [f64; 6] {
-        self.base_raw
-    }
-
-    /// Right-foot sensor position in frame 0, m.
-    pub fn foot_sensor_in_frame0(&self) -> Vector3<f64> {
-        self.foot_sensor_in_frame0
-    }
-
     /// Alert events raised by the last output.
     pub fn alerts(&self) -> impl Iterator<Item = &Alert> {
         self.alerts.iter().flatten()
@@ -318,11 +276,11 @@ impl SubjectPipeline {
     pub fn source_reset(&mut self) {
         self.alerts = [None; MAX_EVENTS_PER_FRAME];
         self.interrupt_alerts();
-        self.last = None;
+        self.last_sequence = None;
     }
 
     fn interrupt_alerts(&mut self) {
-        let sequence = self.last.map_or(0, |(s, _)| s);
+        let sequence = self.last_sequence.unwrap_or(0);
         let mut slots = self.alerts.iter_mut().filter(|a| a.is_none());
         for alert in self.monitor.interrupt(sequence) {
             if let Some(slot) = slots.next() {
@@ -332,195 +290,60 @@ impl SubjectPipeline {
     }
 
     fn restart_filters(&mut self) {
-        self.angle_filter.reset();
-        self.rate_filter.reset();
-        self.base_filter.reset();
-        self.frames_since_reset = 0;
-        self.filled_in_window = 0;
+        self.filter.restart();
         self.interrupt_alerts();
     }
 
     /// Processes one checked frame (see `ingest`).
     pub fn process(&mut self, model: &Model, frame: &ImuFrame) -> Result<Outcome, RneaError> {
         self.alerts = [None; MAX_EVENTS_PER_FRAME];
-        let mut recalibrated = None;
-        let mut refused = None;
-        if let Some(c) = self.calibrator.push(frame) {
-            let heading_rad = c.heading_rad;
-            if self.calibration.is_none() {
-                self.calibration = Some(c);
-                self.q_raw.iter_mut().for_each(|v| *v = 0.0);
-                self.qd_raw.iter_mut().for_each(|v| *v = 0.0);
-                // Segments start in the calibrated N-pose: what a segment (the base
-                // included) holds until its sensor is first seen.
-                let n_pose = Pose {
-                    rotation: world_from_frame0(heading_rad),
-                    translation: Vector3::zeros(),
-                };
-                forward_kinematics(model, &mut self.data, &self.q_raw, &n_pose);
-                for (r, p) in self.world_r.iter_mut().zip(&self.data.world_from_frame) {
-                    *r = p.rotation;
-                }
-                self.last = None;
+        let step = self.calibrator.process(frame, &self.raw.q, &mut self.calibration);
+        let outcome = match step {
+            CalibrationStep::Waiting(n, need) => return Ok(Outcome::WaitingForNPose(n, need)),
+            CalibrationStep::First { heading_rad } => {
+                self.kinematics.start_at_n_pose(model, heading_rad, &mut self.raw);
+                self.last_sequence = None;
                 return Ok(Outcome::Calibrated { heading_rad });
             }
-            // Under the current calibration an N-pose has all angles near zero; a still
-            // window in another posture (holding a box while bent) is refused.
-            let max_angle_rad = self.q_raw.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            if max_angle_rad > RECALIBRATION_MAX_ANGLE_RAD {
-                self.calibrator.request();
-                refused = Some(max_angle_rad);
-            } else {
-                self.calibration = Some(c);
-                recalibrated = Some(heading_rad);
-            }
-        }
-        if self.calibration.is_none() {
-            let (n, need) = self.calibrator.progress();
-            return Ok(Outcome::WaitingForNPose(n, need));
-        }
-        let mut flags = 0;
+            CalibrationStep::Kept => Outcome::Output,
+            CalibrationStep::Recalibrated { heading_rad } => Outcome::Recalibrated { heading_rad },
+            CalibrationStep::Refused { max_angle_rad } => Outcome::RecalibrationRefused { max_angle_rad },
+        };
         // Sequence gaps: bridge short ones by holding the last sample.
-        match self.last {
-            _ if self.raw_only => {}
+        match self.last_sequence {
             None => self.restart_filters(),
-            Some((seq, _)) => {
+            Some(seq) => {
                 let gap = frame.sequence.saturating_sub(seq + 1);
                 if gap > self.config.max_bridged_gap {
                     self.restart_filters();
                 } else {
-                    for _ in 0..gap {
-                        self.push_filters();
-                        self.filled_in_window = self.warm_frames;
-                    }
+                    self.filter.bridge(gap, &self.raw);
                 }
             }
         }
-        self.last = Some((frame.sequence, frame.timestamp_ns));
-        // Segment orientations and angular velocities in the (calibrated) world.
-        let Some(cal) = &self.calibration else {
+        self.last_sequence = Some(frame.sequence);
+        let Some(calibration) = &self.calibration else {
             return Ok(Outcome::WaitingForNPose(0, 0));
         };
-        for (f, sites) in &self.frame_sites {
-            let site = sites
-                .iter()
-                .flatten()
-                .find(|s| frame.valid_mask & (1 << (**s as usize)) != 0);
-            self.mask[*f] = site.is_some();
-            if let Some(&s) = site {
-                let i = s as usize;
-                let sample = &frame.samples[i];
-                let r = sample_rotation(&sample.orientation_wxyz);
-                self.world_r[*f] = r * cal.mount[i].transpose();
-                self.world_omega[*f] =
-                    r * (Vector3::from(sample.gyro_sensor.map(f64::from)) - cal.gyro_bias[i]);
-            } else {
-                flags |= flags::HELD_SEGMENT;
-            }
-        }
-        // Frame 0 unmeasured: keep its last orientation and motion.
-        self.mask[0] = true;
-        self.solver.solve(&self.world_r, &self.mask, &mut self.q_raw);
-        if self.config.filter.rates_from_gyro {
-            self.solver
-                .solve_rates(&self.world_omega, &self.mask, &mut self.qd_raw);
-        }
-        if self.solver.gimbal_locked.iter().any(|&l| l) {
-            flags |= flags::GIMBAL_LOCK;
-        }
-        if frame.valid_mask & (1 << SensorSite::RightFoot as usize) != 0 {
-            let r0 = self.world_r[0];
-            let free = Vector3::from(
-                frame.samples[SensorSite::RightFoot as usize]
-                    .free_acc_world
-                    .map(f64::from),
-            );
-            let a = r0.transpose() * (free + Vector3::new(0.0, 0.0, STANDARD_GRAVITY));
-            // A rate derived from orientations (imported tables) carries their noise over
-            // one period; the stance foot is then taken as not turning, as its unknown
-            // free acceleration is taken as zero.
-            let measured = frame.samples[SensorSite::RightFoot as usize].status & status::GYRO_DERIVED == 0;
-            let w = if measured {
-                r0.transpose() * self.world_omega[0]
-            } else {
-                Vector3::zeros()
-            };
-            self.base_raw = [a.x, a.y, a.z, w.x, w.y, w.z];
-        }
-        if self.raw_only {
-            self.flags = flags;
-            self.estimate_time_ns = frame.timestamp_ns;
-            return Ok(Outcome::Output);
-        }
-        self.push_filters();
-        self.frames_since_reset += 1;
-        self.filled_in_window = self.filled_in_window.saturating_sub(1);
-        if self.frames_since_reset < self.warm_frames {
-            flags |= flags::WARMING_UP;
-        }
-        if self.filled_in_window > 0 {
-            flags |= flags::GAP_BRIDGED;
-        }
-        // The filtered state.
-        let [v, r, a] = &self.angle_out;
-        self.state.q.copy_from_slice(v);
-        if self.config.filter.rates_from_gyro {
-            // The rate filter ran on the gyroscope rates: its value is q', its rate q''.
-            let [rv, rr, _] = &self.rate_out;
-            self.state.qd.copy_from_slice(rv);
-            self.state.qdd.copy_from_slice(rr);
-        } else {
-            self.state.qd.copy_from_slice(r);
-            self.state.qdd.copy_from_slice(a);
-        }
-        let [bv, br, _] = &self.base_out;
-        self.state.base = base_from_foot(
-            Vector3::new(bv[0], bv[1], bv[2]),
-            Vector3::new(bv[3], bv[4], bv[5]),
-            Vector3::new(br[3], br[4], br[5]),
-            self.foot_sensor_in_frame0,
-        );
+        self.kinematics.process(frame, calibration, &mut self.raw);
+        let filter_flags = self.filter.process(&self.raw, &mut self.state);
         self.estimate_time_ns = frame.timestamp_ns.saturating_sub(self.delay_ns);
         while self.load_pending > 0 && self.load_schedule[0].0 <= self.estimate_time_ns {
             self.state.hand_load_kg = self.load_schedule[0].1;
             self.load_schedule.copy_within(1.., 0);
             self.load_pending -= 1;
         }
-        rnea(model, &mut self.data, &self.state)?;
-        self.l5s1_moments = self.l5s1.moments(&self.data);
-        self.compression_n = self.l5s1.compression(&self.data);
-        self.flags = flags;
-        if flags & flags::WARMING_UP == 0 {
-            let [e, l, t] = self.l5s1_moments;
-            let events = self.monitor.push(
-                self.estimate_time_ns,
-                frame.sequence,
-                [e, l, t, self.compression_n],
-            );
+        let l5s1 = self.l5s1.process(model, &self.state, &mut self.data)?;
+        self.compression_n = l5s1.compression_n;
+        self.flags = self.raw.flags | filter_flags;
+        if self.flags & flags::WARMING_UP == 0 {
+            let events = self
+                .monitor
+                .push(self.estimate_time_ns, frame.sequence, l5s1.values());
             for (slot, alert) in self.alerts.iter_mut().zip(events) {
                 *slot = Some(*alert);
             }
         }
-        Ok(match (recalibrated, refused) {
-            (Some(heading_rad), _) => Outcome::Recalibrated { heading_rad },
-            (_, Some(max_angle_rad)) => Outcome::RecalibrationRefused { max_angle_rad },
-            _ => Outcome::Output,
-        })
-    }
-
-    fn push_filters(&mut self) {
-        let [v, r, a] = &mut self.angle_out;
-        if self.config.filter.rates_from_gyro {
-            // Rates come from the gyroscopes: only the angles' value is needed.
-            self.angle_filter.push_value(&self.q_raw, v, r, a);
-        } else {
-            self.angle_filter.push(&self.q_raw, v, r, a);
-        }
-        if self.config.filter.rates_from_gyro {
-            let [v, r, a] = &mut self.rate_out;
-            self.rate_filter.push(&self.qd_raw, v, r, a);
-        }
-        let [bv, br, ba] = &mut self.base_out;
-        self.base_filter.push(&self.base_raw, bv, br, ba);
+        Ok(outcome)
     }
 }

@@ -1,0 +1,111 @@
+//! `ergostream evaluate`: arguments, and the report printed as a table or JSON.
+
+use anyhow::{bail, Result};
+use clap::Args;
+
+use super::BodyArgs;
+use crate::evaluate::{evaluate, EvaluateConfig, Report};
+use crate::pipeline::{filter_choice, DEFAULT_FILTER, FILTERS};
+use crate::sim::suit::Noise;
+use crate::simulate::NoiseArg;
+
+#[derive(Debug, Clone, Args)]
+pub struct EvaluateArgs {
+    /// Movement (see `simulate --task`).
+    #[arg(long, default_value = "squat-symmetric-close")]
+    pub task: String,
+    #[arg(long, value_enum, default_value = "typical")]
+    pub noise: NoiseArg,
+    /// paper, butterworth-fast or sg-gyro.
+    #[arg(long, default_value = DEFAULT_FILTER)]
+    pub filter: String,
+    /// Repetitions of the task.
+    #[arg(long, default_value_t = 1)]
+    pub repetitions: u32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Mass carried in the lifting tasks, kg.
+    #[arg(long, default_value_t = 10.0)]
+    pub load_kg: f64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub body: BodyArgs,
+}
+
+impl EvaluateArgs {
+    /// The library's description of the evaluation these arguments ask for.
+    pub fn config(&self) -> Result<EvaluateConfig> {
+        let Some(filter) = filter_choice(&self.filter) else {
+            let names: Vec<&str> = FILTERS.iter().map(|f| f.name).collect();
+            bail!("unknown filter `{}` (known: {})", self.filter, names.join(", "));
+        };
+        Ok(EvaluateConfig {
+            task: self.task.clone(),
+            noise: match self.noise {
+                NoiseArg::None => Noise::None,
+                NoiseArg::Typical => Noise::Typical,
+            },
+            filter,
+            repetitions: self.repetitions,
+            seed: self.seed,
+            load_kg: self.load_kg,
+            body: self.body.spec()?,
+        })
+    }
+}
+
+/// Prints `report` as a table.
+pub fn print(report: &Report) {
+    println!(
+        "{} | filter {} ({:.1} ms delay) | noise {} | {} frames",
+        report.task, report.filter, report.filter_delay_ms, report.noise, report.frames
+    );
+    println!(
+        "raw joint-angle error (before filtering): max {:.2e} rad; calibration heading error {:+.2} deg",
+        report.raw_angle_max_error_rad, report.calibration_heading_error_deg
+    );
+    println!("filtered joint-angle RMSE, deg:");
+    for (name, rmse) in &report.joint_angle_rmse_rad {
+        println!("  {name:<16} {:8.3}", rmse.to_degrees());
+    }
+    println!(
+        "{:<16} {:>9} {:>11} {:>10} {:>10} {:>10} {:>10}",
+        "L5/S1", "RMSE", "peak error", "true max", "est. max", "true min", "est. min"
+    );
+    for a in &report.l5s1 {
+        println!(
+            "  {:<14} {:9.2} {:11.2} {:10.1} {:10.1} {:10.1} {:10.1}",
+            a.name, a.rmse, a.peak_error, a.true_peak, a.estimated_peak, a.true_min, a.estimated_min
+        );
+    }
+    println!(
+        "extension RMSE: {}; alerts: {} true, {} raised; onset delay {}",
+        report
+            .extension_rmse_fraction
+            .map_or("n/a (true peak below 1 N m)".to_string(), |f| format!(
+                "{:.2} % of the true peak",
+                f * 100.0
+            )),
+        report.alerts_true,
+        report.alerts_raised,
+        if report.alert_onset_ms.is_empty() {
+            "n/a".to_string()
+        } else {
+            let max = report.alert_onset_ms.iter().copied().fold(f64::MIN, f64::max);
+            let mean = report.alert_onset_ms.iter().sum::<f64>() / report.alert_onset_ms.len() as f64;
+            format!("mean {mean:.0} ms, max {max:.0} ms")
+        }
+    );
+}
+
+pub fn run(args: &EvaluateArgs) -> Result<()> {
+    let report = evaluate(&args.config()?)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print(&report);
+    }
+    Ok(())
+}

@@ -1,0 +1,162 @@
+//! The offline filtering stage: a whole stretch of raw kinematics → zero-phase
+//! filtered angles and foot signals, then per frame the [`State`] with rates and
+//! accelerations by central differences. Nothing is delayed.
+
+use nalgebra::Vector3;
+
+use super::base::{base_from_foot, foot_sensor_in_frame0};
+use super::filter::{butterworth_sos, filtfilt, FilterError, Section};
+use super::kinematics::RawKinematics;
+use crate::dynamics::State;
+use crate::model::Model;
+
+/// The raw series of one contiguous stretch of a recording, uniformly sampled.
+pub struct Stretch {
+    /// Per sample: sequence number, sensor time (ns), filled in by interpolation.
+    t: Vec<(u64, u64, bool)>,
+    /// Per joint variable: angles, rad.
+    q: Vec<Vec<f64>>,
+    /// Per channel of [`RawKinematics::foot_in_frame0`].
+    foot: Vec<Vec<f64>>,
+}
+
+impl Stretch {
+    /// Room for `frames` samples of `nv` joint variables, so no series grows by copying.
+    pub fn with_capacity(nv: usize, frames: usize) -> Self {
+        let series = |n: usize| (0..n).map(|_| Vec::with_capacity(frames)).collect();
+        Stretch {
+            t: Vec::with_capacity(frames),
+            q: series(nv),
+            foot: series(6),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Sequence number and sensor time (ns) of the last sample.
+    pub fn last(&self) -> Option<(u64, u64)> {
+        self.t.last().map(|&(s, t, _)| (s, t))
+    }
+
+    /// Sequence number, sensor time (ns) and whether it was filled in, of sample `k`.
+    pub fn sample(&self, k: usize) -> (u64, u64, bool) {
+        self.t[k]
+    }
+
+    /// Appends the measured sample `raw` of frame `sequence` at `time_ns`.
+    pub fn push(&mut self, sequence: u64, time_ns: u64, raw: &RawKinematics) {
+        self.t.push((sequence, time_ns, false));
+        for (s, v) in self.q.iter_mut().zip(&raw.q) {
+            s.push(*v);
+        }
+        for (s, v) in self.foot.iter_mut().zip(raw.foot_in_frame0) {
+            s.push(v);
+        }
+    }
+
+    /// Fills the `gap` frames lost between the last sample and `raw` (at `time_ns`) by
+    /// linear interpolation; `raw` itself is not appended.
+    ///
+    /// # Panics
+    /// If the stretch is empty.
+    pub fn interpolate(&mut self, gap: u64, time_ns: u64, raw: &RawKinematics) {
+        let last = self.t.len() - 1;
+        let (prev_seq, prev_t, _) = self.t[last];
+        for k in 1..=gap {
+            let u = k as f64 / (gap + 1) as f64;
+            let t = prev_t + ((time_ns.saturating_sub(prev_t)) as f64 * u) as u64;
+            self.t.push((prev_seq + k, t, true));
+        }
+        let fill = |s: &mut Vec<f64>, b: f64| {
+            let a = s[last];
+            for k in 1..=gap {
+                let u = k as f64 / (gap + 1) as f64;
+                s.push(a + (b - a) * u);
+            }
+        };
+        for (s, b) in self.q.iter_mut().zip(&raw.q) {
+            fill(s, *b);
+        }
+        for (s, b) in self.foot.iter_mut().zip(raw.foot_in_frame0) {
+            fill(s, b);
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.t.clear();
+        self.q.iter_mut().chain(self.foot.iter_mut()).for_each(Vec::clear);
+    }
+}
+
+/// Zero-phase low-pass filtering of whole stretches.
+pub struct ZeroPhaseFilter {
+    sections: Vec<Section>,
+    /// s
+    period_s: f64,
+    /// m
+    foot_sensor_in_frame0: Vector3<f64>,
+}
+
+impl ZeroPhaseFilter {
+    /// A Butterworth of even `order` at `cutoff_hz`, run forward and backward on
+    /// series sampled at `rate_hz`.
+    pub fn butterworth(
+        model: &Model,
+        order: usize,
+        cutoff_hz: f64,
+        rate_hz: f64,
+    ) -> Result<Self, FilterError> {
+        Ok(ZeroPhaseFilter {
+            sections: butterworth_sos(order, cutoff_hz, rate_hz)?,
+            period_s: 1.0 / rate_hz,
+            foot_sensor_in_frame0: foot_sensor_in_frame0(model),
+        })
+    }
+
+    /// Filters every series of `stretch` in place.
+    pub fn process(&self, stretch: &mut Stretch) {
+        filtfilt(&self.sections, &mut stretch.q);
+        filtfilt(&self.sections, &mut stretch.foot);
+    }
+
+    /// The state at sample `k` of a filtered stretch into `out` (its hand load is left
+    /// alone): the filtered angles, rates and accelerations by central differences
+    /// (those of the nearest interior sample at the ends; zero in stretches shorter
+    /// than three samples), the base motion from the foot signals.
+    pub fn state_at(&self, stretch: &Stretch, k: usize, out: &mut State) {
+        let n = stretch.len();
+        let dt = self.period_s;
+        let d = |s: &[f64]| -> (f64, f64) {
+            if n < 3 {
+                return (0.0, 0.0);
+            }
+            let k = k.clamp(1, n - 2);
+            (
+                (s[k + 1] - s[k - 1]) / (2.0 * dt),
+                (s[k + 1] - 2.0 * s[k] + s[k - 1]) / (dt * dt),
+            )
+        };
+        for (v, series) in stretch.q.iter().enumerate() {
+            out.q[v] = series[k];
+            (out.qd[v], out.qdd[v]) = d(series);
+        }
+        let foot = |i: usize| stretch.foot[i][k];
+        let omega_dot = Vector3::new(
+            d(&stretch.foot[3]).0,
+            d(&stretch.foot[4]).0,
+            d(&stretch.foot[5]).0,
+        );
+        out.base = base_from_foot(
+            Vector3::new(foot(0), foot(1), foot(2)),
+            Vector3::new(foot(3), foot(4), foot(5)),
+            omega_dot,
+            self.foot_sensor_in_frame0,
+        );
+    }
+}
