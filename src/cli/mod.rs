@@ -3,6 +3,7 @@
 mod analyze;
 mod demo;
 mod dynamics;
+mod evaluate;
 mod inspect;
 mod interchange;
 mod lift;
@@ -71,7 +72,7 @@ pub enum Command {
     /// Publish a control message (calibrate) or a hand load to the service.
     Send(send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
-    Evaluate(crate::evaluate::EvaluateArgs),
+    Evaluate(evaluate::EvaluateArgs),
 }
 
 /// Where processes meet over iceoryx2.
@@ -189,7 +190,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Run(args) => run::run(&args),
         Command::Evaluate(args) => {
             quiet_on_closed_pipe();
-            crate::evaluate::run(&args)
+            evaluate::run(&args)
         }
         Command::Send(args) => send::run(&args),
         Command::Record(args) => record::run(&args),
