@@ -25,7 +25,6 @@
 //! The wire types of `ergostream_proto` keep their published names and layout.
 
 pub mod batch;
-pub mod cli;
 pub mod clock;
 pub mod describe;
 pub mod dynamics;

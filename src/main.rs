@@ -1,3 +1,7 @@
+//! The `ergostream` command: parses arguments and calls the library.
+
+mod cli;
+
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
@@ -9,17 +13,10 @@ fn main() -> std::process::ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    match ergostream::cli::run(ergostream::cli::Cli::parse()) {
+    match cli::run(cli::Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            // The chain of causes, each once: some messages already include their source.
-            let mut message = e.to_string();
-            for cause in e.chain().skip(1).map(|c| c.to_string()) {
-                if !message.contains(&cause) {
-                    message = format!("{message}: {cause}");
-                }
-            }
-            eprintln!("error: {message}");
+            eprintln!("error: {}", ergostream::describe::error_chain(e.as_ref()));
             std::process::ExitCode::FAILURE
         }
     }

@@ -219,10 +219,3 @@ fn the_shipped_replay_file_replays_without_a_skipped_row() {
     assert!(o.status.success(), "{:?}", text(&o));
     assert_eq!(csv::Reader::from_path(&loads).unwrap().records().count(), 451);
 }
-
-/// clap's own consistency checks over every command (duplicate options and the like).
-#[test]
-fn command_line_definition_is_consistent() {
-    use clap::CommandFactory;
-    ergostream::cli::Cli::command().debug_assert();
-}

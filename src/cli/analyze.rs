@@ -7,10 +7,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use super::BodyArgs;
-use crate::pipeline::monitor::Phase;
-use crate::pipeline::PipelineConfig;
-use crate::session::analyze::{analyze, compare};
-use crate::session::{absent_sensors, outputs, reader};
+use ergostream::pipeline::monitor::Phase;
+use ergostream::pipeline::PipelineConfig;
+use ergostream::session::analyze::{analyze, compare};
+use ergostream::session::{absent_sensors, outputs, reader};
 
 #[derive(Debug, Clone, Args)]
 pub struct AnalyzeArgs {
@@ -51,13 +51,13 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     }
     let offline = !args.live;
     let service = match &args.config {
-        Some(p) => crate::service::ServiceConfig::load(p)?,
-        None => crate::service::ServiceConfig::default(),
+        Some(p) => ergostream::service::ServiceConfig::load(p)?,
+        None => ergostream::service::ServiceConfig::default(),
     };
     let config = PipelineConfig {
         rate_hz: session.header.rate_hz,
         limits: service.limits_for(session.header.subject_id),
-        filter: crate::pipeline::filter_choice(&service.filter).context("filter")?,
+        filter: ergostream::pipeline::filter_choice(&service.filter).context("filter")?,
         ..PipelineConfig::default()
     };
     let derived = frames.iter().any(|f| {

@@ -16,10 +16,10 @@ use iceoryx2::prelude::CallbackProgression;
 
 use super::run::{print_reports, termination};
 use super::{BodyArgs, IpcArgs};
-use crate::describe::{describe_alert, describe_loads};
-use crate::ingest::{run_stream, StreamEvent};
-use crate::ipc::{IpcSettings, StreamSubscriber};
-use crate::service::{supervise, ServiceConfig};
+use ergostream::describe::{describe_alert, describe_loads};
+use ergostream::ingest::{run_stream, StreamEvent};
+use ergostream::ipc::{IpcSettings, StreamSubscriber};
+use ergostream::service::{supervise, ServiceConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
@@ -30,7 +30,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 4.0)]
     pub rate: f64,
     /// Filter of the service.
-    #[arg(long, default_value = crate::pipeline::DEFAULT_FILTER)]
+    #[arg(long, default_value = ergostream::pipeline::DEFAULT_FILTER)]
     pub filter: String,
     #[command(flatten)]
     pub ipc: IpcArgs,

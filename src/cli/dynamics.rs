@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use super::BodyArgs;
-use crate::batch;
+use ergostream::batch;
 
 #[derive(Debug, Clone, Args)]
 pub struct DynamicsArgs {

@@ -5,9 +5,9 @@ use clap::Args;
 
 use super::simulate::NoiseArg;
 use super::BodyArgs;
-use crate::evaluate::{evaluate, EvaluateConfig, Report};
-use crate::pipeline::{filter_choice, DEFAULT_FILTER, FILTERS};
-use crate::sim::suit::Noise;
+use ergostream::evaluate::{evaluate, EvaluateConfig, Report};
+use ergostream::pipeline::{filter_choice, DEFAULT_FILTER, FILTERS};
+use ergostream::sim::suit::Noise;
 
 #[derive(Debug, Clone, Args)]
 pub struct EvaluateArgs {

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use crate::session::inspect::summarize;
-use crate::session::reader;
+use ergostream::session::inspect::summarize;
+use ergostream::session::reader;
 
 #[derive(Debug, Clone, Args)]
 pub struct InspectArgs {
@@ -59,7 +59,7 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         println!(
             "    alert {:8.2} s  {}",
             rel(if a.phase == 1 { a.start_ns } else { a.end_ns }),
-            crate::describe::describe_alert(a)
+            ergostream::describe::describe_alert(a)
         );
     }
     if session.alerts.len() > 20 {

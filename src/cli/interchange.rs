@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use crate::session::interchange::{export, import, ExportConfig, Format, ImportConfig, World};
+use ergostream::session::interchange::{export, import, ExportConfig, Format, ImportConfig, World};
 
 /// Table formats `import` reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

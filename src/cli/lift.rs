@@ -8,9 +8,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::BodyArgs;
-use crate::batch::StateWriter;
-use crate::dynamics::{forward_kinematics, rnea, Data, Pose, State};
-use crate::sim::tasks;
+use ergostream::batch::StateWriter;
+use ergostream::dynamics::{forward_kinematics, rnea, Data, Pose, State};
+use ergostream::sim::tasks;
 
 #[derive(Debug, Clone, Args)]
 pub struct LiftArgs {

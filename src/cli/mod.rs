@@ -20,8 +20,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::model::spec::{BodySpec, SubjectSpec};
-use crate::model::{Model, Sex};
+use ergostream::model::spec::{BodySpec, SubjectSpec};
+use ergostream::model::{Model, Sex};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -88,8 +88,8 @@ pub struct IpcArgs {
 }
 
 impl IpcArgs {
-    pub fn settings(&self) -> Result<crate::ipc::IpcSettings> {
-        Ok(crate::ipc::IpcSettings::new(
+    pub fn settings(&self) -> Result<ergostream::ipc::IpcSettings> {
+        Ok(ergostream::ipc::IpcSettings::new(
             self.iceoryx2_config.as_deref(),
             self.prefix.as_deref(),
         )?)
@@ -166,13 +166,6 @@ impl BodyArgs {
         })
     }
 
-    /// The subject as a session header names it: `paper`, or `height=… mass=… sex=…`.
-    pub fn profile(&self) -> String {
-        self.spec()
-            .map(|s| s.profile())
-            .unwrap_or_else(|_| "paper".into())
-    }
-
     /// Loads the model file and fits it to the requested subject.
     pub fn build(&self) -> Result<Model> {
         Ok(self.spec()?.build()?)
@@ -214,5 +207,15 @@ fn quiet_on_closed_pipe() {
     // SAFETY: restores the default disposition of one signal before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// clap's own consistency checks over every command (duplicate options and the like).
+    #[test]
+    fn command_line_definition_is_consistent() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }

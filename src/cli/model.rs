@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Subcommand, ValueEnum};
 
 use super::BodyArgs;
-use crate::model::{inertia, urdf, Model};
+use ergostream::model::{inertia, urdf, Model};
 
 #[derive(Debug, Subcommand)]
 pub enum ModelCommand {
@@ -83,7 +83,7 @@ fn show(model: &Model, out: &mut impl Write) -> Result<()> {
     )?;
     let lengths = model.file.length_map();
     for f in &model.file.frames {
-        let ev = |s: &crate::model::Scalar| s.eval(&lengths).unwrap_or(f64::NAN);
+        let ev = |s: &ergostream::model::Scalar| s.eval(&lengths).unwrap_or(f64::NAN);
         writeln!(
             out,
             "{:>3} {:>6}  {:<22} {:>9.4} {:>8.4} {:>9.4} {:>8.4}  {}",

@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 
 use super::IpcArgs;
-use crate::session::replay::{Replay, ReplayConfig};
+use ergostream::session::replay::{Replay, ReplayConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {

@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 
 use super::{BodyArgs, IpcArgs};
-use crate::service::{supervise, ServiceConfig, SubjectReport};
+use ergostream::service::{supervise, ServiceConfig, SubjectReport};
 
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {

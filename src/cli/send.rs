@@ -6,8 +6,8 @@ use clap::{Args, Subcommand};
 use ergostream_proto::{Control, HandLoad, Topic};
 
 use super::IpcArgs;
-use crate::clock::monotonic_ns;
-use crate::ipc::StreamPublisher;
+use ergostream::clock::monotonic_ns;
+use ergostream::ipc::StreamPublisher;
 
 #[derive(Debug, Clone, Args)]
 pub struct SendArgs {

@@ -7,8 +7,8 @@ use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 
 use super::{BodyArgs, IpcArgs};
-use crate::sim::suit::Noise;
-use crate::simulate::{publish, write_session, Pacing, Session, SimConfig};
+use ergostream::sim::suit::Noise;
+use ergostream::simulate::{publish, write_session, Pacing, Session, SimConfig};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum NoiseArg {

@@ -11,10 +11,10 @@ use ergostream_proto::{
 use iceoryx2::prelude::CallbackProgression;
 
 use super::IpcArgs;
-use crate::clock::monotonic_ns;
-use crate::ingest::{run_stream, FrameCheck, StreamEnd, StreamEvent};
-use crate::ipc::IpcError;
-use crate::ipc::StreamSubscriber;
+use ergostream::clock::monotonic_ns;
+use ergostream::ingest::{run_stream, FrameCheck, StreamEnd, StreamEvent};
+use ergostream::ipc::IpcError;
+use ergostream::ipc::StreamSubscriber;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum Format {
@@ -134,7 +134,7 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
             out,
             "{:>8} {}  flags {:#04x}",
             f.sequence,
-            crate::describe::describe_loads(f),
+            ergostream::describe::describe_loads(f),
             f.flags
         ),
     }
@@ -143,7 +143,7 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
 fn print_alert(out: &mut impl Write, f: &AlertEvent, format: Format) -> std::io::Result<()> {
     match format {
         Format::Jsonl => jsonl(out, f),
-        Format::Table => writeln!(out, "{}", crate::describe::describe_alert(f)),
+        Format::Table => writeln!(out, "{}", ergostream::describe::describe_alert(f)),
     }
 }
 
