@@ -430,7 +430,7 @@ fn ground_reaction_on_the_base_balances_the_whole_body() {
         rnea(&model, &mut data, &state).unwrap();
         forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
         let mass = model.total_mass();
-        let com = ergostream::dynamics::kinematics::body_com_world(&model, &data);
+        let com = ergostream::dynamics::kinematics::body_com_in_world(&model, &data);
         assert!((data.force[0] + g * mass).norm() < 1e-9);
         assert!((data.moment[0] + com.cross(&(g * mass))).norm() < 1e-9);
     }

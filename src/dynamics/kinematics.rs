@@ -34,22 +34,22 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64], world_from_
     for i in 1..model.n_frames() {
         let link = &model.links[i];
         let cs = data.cos_sin(i);
-        let parent = data.world_from_frame[link.parent];
-        // world_R_i = world_R_parent parent_R_i, column by column.
-        let r = Matrix3::from_columns(&[
+        let world_from_parent = data.world_from_frame[link.parent];
+        // world_from_i = world_from_parent parent_from_i, column by column.
+        let parent_from_i = Matrix3::from_columns(&[
             link.to_parent(cs, &Vector3::x()),
             link.to_parent(cs, &Vector3::y()),
             link.to_parent(cs, &Vector3::z()),
         ]);
         data.world_from_frame[i] = Pose {
-            rotation: parent.rotation * r,
-            translation: parent.transform_point(&link.parent_translation),
+            rotation: world_from_parent.rotation * parent_from_i,
+            translation: world_from_parent.transform_point(&link.parent_translation),
         };
     }
 }
 
 /// World position of every segment's centre of mass, after [`forward_kinematics`], m.
-pub fn segment_coms_world<'a>(
+pub fn segment_coms_in_world<'a>(
     model: &'a Model,
     data: &'a Data,
 ) -> impl Iterator<Item = (&'a crate::model::Segment, Vector3<f64>)> + 'a {
@@ -60,9 +60,9 @@ pub fn segment_coms_world<'a>(
 }
 
 /// Whole-body centre of mass in the world, after [`forward_kinematics`], m.
-pub fn body_com_world(model: &Model, data: &Data) -> Vector3<f64> {
+pub fn body_com_in_world(model: &Model, data: &Data) -> Vector3<f64> {
     let m = model.total_mass();
-    segment_coms_world(model, data)
+    segment_coms_in_world(model, data)
         .map(|(s, c)| c * s.mass)
         .sum::<Vector3<f64>>()
         / m

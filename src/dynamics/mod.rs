@@ -2,6 +2,11 @@
 //!
 //! Pinocchio's split: the model is read-only, every per-call quantity lives in a
 //! [`Data`] allocated once per model, and [`rnea`] allocates nothing.
+//!
+//! Names: a rotation or pose taking frame-b coordinates to frame a is `a_from_b`
+//! ([`Data::world_from_frame`]); a vector is `<quantity>_in_<frame>`
+//! ([`BaseMotion::linear_acc_in_frame0`]). The per-frame arrays of [`Data`] hold each
+//! frame's quantity in that frame.
 
 pub mod kinematics;
 mod rnea;
@@ -148,7 +153,6 @@ impl Data {
         }
     }
 
-    /// A named output by name (`l5s1_extension`), N m.
     /// Fills `theta`, `sin_theta`, `cos_theta` for joint angles `q` (rad).
     pub(crate) fn update_angles(&mut self, model: &Model, q: &[f64]) {
         for (t, link) in self.theta.iter_mut().zip(&model.links) {
@@ -163,6 +167,7 @@ impl Data {
         (self.cos_theta[i], self.sin_theta[i])
     }
 
+    /// A named output by name (`l5s1_extension`), N m.
     pub fn named_output(&self, model: &Model, name: &str) -> Option<f64> {
         model.output_index(name).map(|i| self.named[i])
     }

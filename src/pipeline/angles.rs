@@ -216,11 +216,11 @@ pub struct AngleSolver {
     pub plan: AnglePlan,
     /// World orientation of each frame of the *model*, after a solve (measured frames
     /// only are filled).
-    model_world: Vec<Matrix3<f64>>,
+    world_from_model_frame: Vec<Matrix3<f64>>,
     /// World angular velocity of each measured frame of the model, rad/s.
-    model_omega: Vec<Vector3<f64>>,
+    model_omega_in_world: Vec<Vector3<f64>>,
     /// World directions of each group's joint axes, after a solve.
-    axes: Vec<[Vector3<f64>; 3]>,
+    axes_in_world: Vec<[Vector3<f64>; 3]>,
     /// Rotation left over per group, rad (0 for an exact fit).
     pub residual: Vec<f64>,
     /// Groups that were gimbal-locked in the last solve.
@@ -234,29 +234,29 @@ impl AngleSolver {
         let n = plan.n_groups();
         AngleSolver {
             plan,
-            model_world: vec![Matrix3::identity(); model.n_frames()],
-            model_omega: vec![Vector3::zeros(); model.n_frames()],
-            axes: vec![[Vector3::zeros(); 3]; n],
+            world_from_model_frame: vec![Matrix3::identity(); model.n_frames()],
+            model_omega_in_world: vec![Vector3::zeros(); model.n_frames()],
+            axes_in_world: vec![[Vector3::zeros(); 3]; n],
             residual: vec![0.0; n],
             gimbal_locked: vec![false; n],
             held: vec![false; n],
         }
     }
 
-    /// Joint angles (rad) from measured world orientations `world_r[frame]` (only the
+    /// Joint angles (rad) from measured world orientations `world_from_frame[frame]` (only the
     /// plan's measured frames are read; frame 0 must be given). `q` holds the previous
     /// angles on entry (zeros to start) and the new ones, unwrapped against them, on
     /// return. Frames with `measured[frame] == false` keep their group's previous
     /// angles.
-    pub fn solve(&mut self, world_r: &[Matrix3<f64>], measured: &[bool], q: &mut [f64]) {
-        self.model_world[0] = world_r[0];
+    pub fn solve(&mut self, world_from_frame: &[Matrix3<f64>], measured: &[bool], q: &mut [f64]) {
+        self.world_from_model_frame[0] = world_from_frame[0];
         for (gi, g) in self.plan.groups.iter().enumerate() {
-            let base = self.model_world[g.parent] * g.prefix;
+            let base = self.world_from_model_frame[g.parent] * g.prefix;
             let held = !measured[g.child];
             let m = if held {
                 Matrix3::identity()
             } else {
-                base.transpose() * world_r[g.child] * g.suffix.transpose()
+                base.transpose() * world_from_frame[g.child] * g.suffix.transpose()
             };
             let mut locked = false;
             let (chain, axes) = match g.vars.len() {
@@ -300,21 +300,21 @@ impl AngleSolver {
             } else {
                 rotation_angle(&(chain.transpose() * m))
             };
-            self.axes[gi] = axes;
-            self.model_world[g.child] = base * chain * g.suffix;
+            self.axes_in_world[gi] = axes;
+            self.world_from_model_frame[g.child] = base * chain * g.suffix;
         }
     }
 
-    /// Joint rates (rad/s) from measured world angular velocities `world_omega[frame]`
+    /// Joint rates (rad/s) from measured world angular velocities `omega_in_world[frame]`
     /// of the measured frames, after [`Self::solve`]: per group, the least-squares
     /// `q'` with `sum_k axis_k q'_k = omega_child - omega_parent(model)` (damped near
     /// gimbal lock). Unmeasured frames keep their group's previous rates.
-    pub fn solve_rates(&mut self, world_omega: &[Vector3<f64>], measured: &[bool], qd: &mut [f64]) {
-        self.model_omega[0] = world_omega[0];
+    pub fn solve_rates(&mut self, omega_in_world: &[Vector3<f64>], measured: &[bool], qd: &mut [f64]) {
+        self.model_omega_in_world[0] = omega_in_world[0];
         for (gi, g) in self.plan.groups.iter().enumerate() {
-            let a = &self.axes[gi];
+            let a = &self.axes_in_world[gi];
             if measured[g.child] {
-                let d = world_omega[g.child] - self.model_omega[g.parent];
+                let d = omega_in_world[g.child] - self.model_omega_in_world[g.parent];
                 match g.vars.len() {
                     1 => qd[g.vars[0]] = a[0].dot(&d),
                     _ => {
@@ -336,11 +336,11 @@ impl AngleSolver {
                     }
                 }
             }
-            let mut w = self.model_omega[g.parent];
+            let mut w = self.model_omega_in_world[g.parent];
             for (k, &v) in g.vars.iter().enumerate() {
                 w += a[k] * qd[v];
             }
-            self.model_omega[g.child] = w;
+            self.model_omega_in_world[g.child] = w;
         }
     }
 }
