@@ -76,6 +76,11 @@ impl Kinematics {
         })
     }
 
+    /// Joint groups the solver fits, one per measured segment below the base.
+    pub fn n_groups(&self) -> usize {
+        self.solver.plan.n_groups()
+    }
+
     /// Starts from the calibrated N-pose facing `heading_rad`: all angles and rates
     /// zero, and each segment (the base included) in its N-pose orientation until its
     /// sensor is first seen.

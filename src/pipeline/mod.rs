@@ -180,7 +180,7 @@ fn check_model(model: &Model, config: &PipelineConfig) -> Result<L5S1Outputs, Pi
 /// The raw kinematics stage for `model`, checked against the wire format.
 fn kinematics_stage(model: &Model, rates_from_gyro: bool) -> Result<Kinematics, PipelineError> {
     let kinematics = Kinematics::new(model, rates_from_gyro)?;
-    let groups = kinematics.solver.plan.n_groups();
+    let groups = kinematics.n_groups();
     if groups != ergostream_proto::N_JOINT_GROUPS {
         return Err(PipelineError::Groups(groups));
     }

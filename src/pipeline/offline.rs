@@ -154,3 +154,18 @@ fn load_at(loads: &[(u64, f64)], t_ns: u64) -> f64 {
         loads[i - 1].1
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::load_at;
+
+    #[test]
+    fn the_hand_load_is_the_last_change_at_or_before_the_time() {
+        let loads = [(100, 5.0), (200, 0.0), (300, 10.0)];
+        assert_eq!(load_at(&loads, 99), 0.0);
+        assert_eq!(load_at(&loads, 100), 5.0);
+        assert_eq!(load_at(&loads, 250), 0.0);
+        assert_eq!(load_at(&loads, 1_000), 10.0);
+        assert_eq!(load_at(&[], 1_000), 0.0);
+    }
+}

@@ -160,3 +160,34 @@ impl ZeroPhaseFilter {
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw(q: f64, foot: f64) -> RawKinematics {
+        RawKinematics {
+            q: vec![q; 2],
+            qd: vec![0.0; 2],
+            foot_in_frame0: [foot; 6],
+            flags: 0,
+        }
+    }
+
+    #[test]
+    fn a_gap_is_filled_linearly_between_its_neighbours() {
+        let mut s = Stretch::with_capacity(2, 8);
+        s.push(10, 1_000, &raw(1.0, 0.0));
+        let next = raw(4.0, 3.0);
+        s.interpolate(2, 1_030, &next);
+        s.push(13, 1_030, &next);
+        assert_eq!(s.len(), 4);
+        assert_eq!(s.sample(1), (11, 1_010, true));
+        assert_eq!(s.sample(2), (12, 1_020, true));
+        assert_eq!(s.last(), Some((13, 1_030)));
+        assert_eq!(s.q[1], [1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(s.foot[5], [0.0, 1.0, 2.0, 3.0]);
+        s.clear();
+        assert!(s.is_empty() && s.q.iter().all(Vec::is_empty));
+    }
+}
