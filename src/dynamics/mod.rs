@@ -1,4 +1,4 @@
-//! Kinematics and inverse dynamics on a [`Model`](crate::model::Model).
+//! Kinematics and inverse dynamics on a [`Model`].
 //!
 //! Pinocchio's split: the model is read-only, every per-call quantity lives in a
 //! [`Data`] allocated once per model, and [`rnea`] allocates nothing.
