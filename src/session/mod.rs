@@ -1,8 +1,8 @@
 //! Recorded sessions: the `.ergo` file format, and what reads and writes it.
 //!
-//! - [`format`]: the file layout; a writer and a record-by-record reader.
+//! - [`format`](mod@format): the file layout; a writer and a record-by-record reader.
 //! - [`reader`]: a whole session in memory, the reader of every command that reads
-//!   sessions ([`replay`], [`inspect`], `analyze`, [`interchange::export`]).
+//!   sessions ([`replay`], [`inspect`], `analyze`, [`interchange::export()`]).
 //! - [`record`]: live streams into a file; [`replay`]: a file onto the live streams.
 //! - [`inspect`]: a session's time span, gaps and dropouts.
 //! - [`analyze`]: the pipeline over a session; [`outputs`] writes its tables

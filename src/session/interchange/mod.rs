@@ -10,7 +10,7 @@
 //! [`angular_rate`]) and marked [`status::GYRO_DERIVED`], so calibration, the live
 //! filter and `run` have gyroscope rates to work with; free accelerations a table
 //! lacks are zero (the feet taken as at rest) and marked [`status::NO_FREE_ACC`].
-//! [`import`] writes the frames as a session; [`export`] writes a session as tables.
+//! [`import()`] writes the frames as a session; [`export()`] writes a session as tables.
 //!
 //! [`status::GYRO_DERIVED`]: ergostream_proto::status::GYRO_DERIVED
 //! [`status::NO_FREE_ACC`]: ergostream_proto::status::NO_FREE_ACC

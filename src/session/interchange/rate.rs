@@ -71,7 +71,7 @@ pub(crate) fn rate_from_times(times: &[f64]) -> Option<f64> {
 /// The rate to import at, Hz: `given` if any, else the table's `stated` rate, else the
 /// one its time column (`times`, s) shows. A given or stated rate more than 5 % from
 /// the time column's is refused.
-pub(crate) fn choose_rate(given: Option<f64>, stated: Option<f64>, times: &[f64]) -> Result<f64, RateError> {
+pub fn choose_rate(given: Option<f64>, stated: Option<f64>, times: &[f64]) -> Result<f64, RateError> {
     let shown = rate_from_times(times);
     let (rate_hz, from) = match (given, stated, shown) {
         (Some(r), ..) => (r, RateSource::Given),
