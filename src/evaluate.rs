@@ -16,10 +16,11 @@ use crate::ingest::FrameCheck;
 use crate::model::layout::SensorLayout;
 use crate::model::spec::BodySpec;
 use crate::pipeline::calibrate::LayoutSource;
+use crate::pipeline::heading::HeadingMode;
 use crate::pipeline::loads::{MissingOutput, TruthLoads};
 use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
 use crate::pipeline::{FilterChoice, Outcome, PipelineConfig, PipelineError, Root, SubjectPipeline};
-use crate::sim::suit::Noise;
+use crate::sim::suit::{HeadingErrors, Noise};
 use crate::simulate::{Session, SimConfig, SimError};
 
 /// What to evaluate.
@@ -40,6 +41,10 @@ pub struct EvaluateConfig {
     /// The sensors the simulated suit wears (the others are left out of its frames;
     /// the truth moves every joint).
     pub layout: SensorLayout,
+    /// Per-sensor heading errors of the simulated suit.
+    pub heading_errors: HeadingErrors,
+    /// How the pipeline takes the sensors' headings.
+    pub headings: HeadingMode,
 }
 
 /// Why an evaluation could not run.
@@ -93,6 +98,18 @@ pub struct Report {
     /// Onset delay of each true alert that was raised, ms.
     pub alert_onset_ms: Vec<f64>,
     pub calibration_heading_error_deg: f64,
+    /// `shared` or `motion`.
+    pub headings: String,
+    /// Each sensor's heading relative to the pelvis sensor's at the last frame (with
+    /// `--headings shared` the estimate is zero).
+    pub relative_headings: Vec<SensorHeading>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SensorHeading {
+    pub sensor: String,
+    pub true_deg: f64,
+    pub estimated_deg: f64,
 }
 
 struct Series {
@@ -132,10 +149,31 @@ impl Series {
     }
 }
 
+/// Each worn sensor's true heading relative to the pelvis sensor's after `frames`
+/// frames and the pipeline's estimate, deg.
+fn relative_headings(session: &Session, pipeline: &SubjectPipeline, frames: u64) -> Vec<SensorHeading> {
+    use ergostream_proto::SensorSite;
+    let suit = &session.workers[0].suit;
+    let t_s = frames.saturating_sub(1) as f64 * 0.01;
+    let pelvis = suit.heading_error(SensorSite::Waist, t_s);
+    let wrap = |a: f64| a.sin().atan2(a.cos()).to_degrees();
+    pipeline
+        .kinematics
+        .layout()
+        .sites()
+        .map(|site| SensorHeading {
+            sensor: site.name().into(),
+            true_deg: wrap(suit.heading_error(site, t_s) - pelvis),
+            estimated_deg: wrap(pipeline.headings.now_rad[site as usize]),
+        })
+        .collect()
+}
+
 pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
     let filter = config.filter;
     let sim_config = SimConfig {
         layout: config.layout,
+        headings: config.heading_errors,
         ..SimConfig::offline(&config.task, config.noise, config.seed, config.body.clone())
     };
     let mut session = Session::new(&sim_config)?;
@@ -147,6 +185,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
         filter,
         root: config.root,
         layout: LayoutSource::Declared(config.layout),
+        headings: config.headings,
         ..PipelineConfig::default()
     };
     let mut pipeline = SubjectPipeline::new(&model, pipeline_config)?;
@@ -292,5 +331,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
         alerts_raised: raised.len(),
         alert_onset_ms: onset_ms,
         calibration_heading_error_deg: heading_error,
+        headings: config.headings.name().into(),
+        relative_headings: relative_headings(&session, &pipeline, frames),
     })
 }

@@ -16,7 +16,9 @@ use crate::ipc::{sleep_until, IpcError, StreamPublisher};
 use crate::model::layout::SensorLayout;
 use crate::model::spec::{BodyError, BodySpec};
 use crate::model::Model;
-use crate::sim::suit::{Noise, Suit};
+use crate::sim::suit::{
+    HeadingErrors, Noise, Suit, HEADING_DRIFT_RANGE_DEG_PER_MIN, HEADING_OFFSET_RANGE_DEG,
+};
 use crate::sim::tasks;
 use crate::sim::Movement;
 use crate::text::Shown;
@@ -40,6 +42,8 @@ pub struct SimConfig {
     pub subjects: u32,
     pub first_subject: u32,
     pub noise: Noise,
+    /// Per-sensor heading errors on top of `noise`.
+    pub headings: HeadingErrors,
     pub seed: u64,
     /// Still N-pose before each repetition of a task, s.
     pub lead_in_s: f64,
@@ -59,6 +63,7 @@ impl SimConfig {
             subjects: 1,
             first_subject: 1,
             noise,
+            headings: HeadingErrors::default(),
             seed,
             lead_in_s: 2.0,
             rate_hz: 100.0,
@@ -69,8 +74,8 @@ impl SimConfig {
 }
 
 impl SimConfig {
-    /// Refuses values outside [`RATE_RANGE_HZ`], [`LEAD_IN_RANGE_S`], 1..=[`MAX_SUBJECTS`]
-    /// and subject ids past `u32::MAX`.
+    /// Refuses values outside [`RATE_RANGE_HZ`], [`LEAD_IN_RANGE_S`], 1..=[`MAX_SUBJECTS`],
+    /// the heading errors' ranges and subject ids past `u32::MAX`.
     pub fn validate(&self) -> Result<(), SimError> {
         let check = |field, value: f64, range: &std::ops::RangeInclusive<f64>, why| {
             if range.contains(&value) {
@@ -87,6 +92,20 @@ impl SimConfig {
         };
         check("rate", self.rate_hz, &RATE_RANGE_HZ, "Hz, as IMU suits stream")?;
         check("lead-in", self.lead_in_s, &LEAD_IN_RANGE_S, "s of still N-pose")?;
+        check(
+            "heading offset",
+            self.headings.offset_deg,
+            &HEADING_OFFSET_RANGE_DEG,
+            "deg, largest per sensor",
+        )?;
+        if let Some(d) = self.headings.drift_deg_per_min {
+            check(
+                "heading drift",
+                d,
+                &HEADING_DRIFT_RANGE_DEG_PER_MIN,
+                "deg/min, largest per sensor",
+            )?;
+        }
         check(
             "subjects",
             f64::from(self.subjects),
@@ -151,7 +170,7 @@ impl Session {
         }
         let movement = tasks::movement(&args.task, args.seed, args.lead_in_s)
             .ok_or_else(|| SimError::UnknownTask(args.task.clone()))?;
-        let noise = args.noise.config();
+        let noise = args.headings.apply(args.noise.config());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
         let workers = (args.first_subject..args.first_subject + args.subjects)
             .map(|id| {
@@ -253,6 +272,7 @@ pub fn write_session(
         config.seed
     )
     .to_lowercase();
+    source.push_str(&config.headings.options());
     if config.layout != SensorLayout::FULL {
         source.push_str(&format!(" --layout {}", config.layout.label()));
     }

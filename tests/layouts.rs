@@ -265,6 +265,8 @@ fn evaluate_layout_from(
         body: ergostream::model::spec::BodySpec::default(),
         layout: SensorLayout::named(layout).unwrap(),
         root,
+        heading_errors: Default::default(),
+        headings: ergostream::pipeline::heading::HeadingMode::Shared,
     })
 }
 

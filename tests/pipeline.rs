@@ -32,6 +32,8 @@ fn eval_from(task: &str, noise: Noise, filter: &str, root: Root) -> ergostream::
         load_kg: 10.0,
         body: BodySpec::default(),
         layout: ergostream::model::layout::SensorLayout::FULL,
+        heading_errors: Default::default(),
+        headings: ergostream::pipeline::heading::HeadingMode::Shared,
     })
     .unwrap()
 }

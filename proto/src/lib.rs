@@ -97,6 +97,10 @@ pub mod flags {
     /// The suit's layout has no sensor for some joints: they are held at their
     /// calibrated N-pose angles (the service logs which).
     pub const ASSUMED_JOINTS: u32 = 1 << 6;
+    /// The sensors' headings relative to the pelvis sensor's are estimated from the
+    /// motion and some joints have not yet moved enough to settle them: their
+    /// correction is partial.
+    pub const HEADINGS_SETTLING: u32 = 1 << 7;
 }
 
 /// Where each of the 16 sensors sits; the discriminant is its index in a frame.

@@ -3,11 +3,12 @@
 use anyhow::{bail, Result};
 use clap::Args;
 
-use super::run::RootArg;
-use super::simulate::{parse_layout, NoiseArg};
+use super::run::{HeadingsArg, RootArg};
+use super::simulate::{parse_layout, HeadingArgs, NoiseArg};
 use super::BodyArgs;
 use ergostream::evaluate::{evaluate, EvaluateConfig, Report};
 use ergostream::model::layout::SensorLayout;
+use ergostream::pipeline::heading::DEFAULT_HEADING_MODE;
 use ergostream::pipeline::{filter_choice, DEFAULT_FILTER, DEFAULT_ROOT, FILTERS};
 use ergostream::sim::suit::Noise;
 
@@ -25,6 +26,10 @@ pub struct EvaluateArgs {
     /// (from L5/S1 up, top-down).
     #[arg(long, value_enum, default_value = DEFAULT_ROOT.name())]
     pub root: RootArg,
+    /// How the pipeline takes the sensors' headings: as reported (shared), or each
+    /// estimated from the motion relative to the pelvis sensor's.
+    #[arg(long, value_enum, default_value = DEFAULT_HEADING_MODE.name())]
+    pub headings: HeadingsArg,
     /// Repetitions of the task.
     #[arg(long, default_value_t = 1)]
     pub repetitions: u32,
@@ -41,6 +46,8 @@ pub struct EvaluateArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub heading_errors: HeadingArgs,
     #[command(flatten)]
     pub body: BodyArgs,
 }
@@ -65,6 +72,8 @@ impl EvaluateArgs {
             load_kg: self.load_kg,
             body: self.body.spec()?,
             layout: self.layout,
+            heading_errors: self.heading_errors.errors(),
+            headings: self.headings.mode(),
         })
     }
 }
@@ -91,6 +100,13 @@ pub fn print(report: &Report) {
         "raw joint-angle error of the sensed joints (before filtering): max {:.2e} rad; calibration heading error {:+.2} deg",
         report.raw_angle_max_error_rad, report.calibration_heading_error_deg
     );
+    println!(
+        "sensor headings relative to the pelvis sensor's at the end, true / estimated ({}), deg:",
+        report.headings
+    );
+    for h in &report.relative_headings {
+        println!("  {:<16} {:7.2} {:7.2}", h.sensor, h.true_deg, h.estimated_deg);
+    }
     println!("filtered joint-angle RMSE, deg:");
     for (name, rmse) in &report.joint_angle_rmse_rad {
         let assumed = if report.assumed_joints.contains(name) {

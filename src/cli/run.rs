@@ -8,6 +8,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use super::{BodyArgs, IpcArgs};
+use ergostream::pipeline::heading::HeadingMode;
 use ergostream::pipeline::Root;
 use ergostream::service::config::LayoutValue;
 use ergostream::service::{supervise, ServiceConfig, SubjectReport};
@@ -26,6 +27,25 @@ impl RootArg {
         match self {
             RootArg::RightFoot => Root::RightFoot,
             RootArg::Pelvis => Root::Pelvis,
+        }
+    }
+}
+
+/// `--headings`: how the sensors' headings are taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum HeadingsArg {
+    /// As reported: one world frame for every sensor.
+    Shared,
+    /// Each sensor's heading relative to the pelvis sensor's estimated from the motion
+    /// and removed.
+    Motion,
+}
+
+impl HeadingsArg {
+    pub fn mode(self) -> HeadingMode {
+        match self {
+            HeadingsArg::Shared => HeadingMode::Shared,
+            HeadingsArg::Motion => HeadingMode::Motion,
         }
     }
 }

@@ -8,7 +8,7 @@ use clap::{Args, ValueEnum};
 
 use super::{BodyArgs, IpcArgs};
 use ergostream::model::layout::SensorLayout;
-use ergostream::sim::suit::Noise;
+use ergostream::sim::suit::{HeadingErrors, Noise};
 use ergostream::simulate::{publish, write_session, Pacing, Session, SimConfig};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -69,9 +69,33 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "full", value_parser = parse_layout)]
     pub layout: SensorLayout,
     #[command(flatten)]
+    pub headings: HeadingArgs,
+    #[command(flatten)]
     pub ipc: IpcArgs,
     #[command(flatten)]
     pub body: BodyArgs,
+}
+
+/// Per-sensor heading errors of the simulated suit.
+#[derive(Debug, Clone, Copy, Args)]
+pub struct HeadingArgs {
+    /// Give every sensor its own constant heading offset, uniform in ±this, deg (each
+    /// sensor's fusion keeps its own heading).
+    #[arg(long, default_value_t = 0.0, value_name = "DEG")]
+    pub heading_offset_deg: f64,
+    /// Largest per-sensor heading drift, deg/min (default: the noise model's, 1 for
+    /// typical, 0 for none).
+    #[arg(long, value_name = "DEG_PER_MIN")]
+    pub heading_drift_deg_per_min: Option<f64>,
+}
+
+impl HeadingArgs {
+    pub fn errors(self) -> HeadingErrors {
+        HeadingErrors {
+            offset_deg: self.heading_offset_deg,
+            drift_deg_per_min: self.heading_drift_deg_per_min,
+        }
+    }
 }
 
 impl SimulateArgs {
@@ -82,6 +106,7 @@ impl SimulateArgs {
             subjects: self.subjects,
             first_subject: self.first_subject,
             noise: self.noise.noise(),
+            headings: self.headings.errors(),
             seed: self.seed,
             lead_in_s: self.lead_in,
             rate_hz: self.rate_hz,

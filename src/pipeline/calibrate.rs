@@ -141,12 +141,7 @@ impl Calibrator {
         layout: LayoutSource,
         required: SensorLayout,
     ) -> Self {
-        let mut data = Data::new(model);
-        forward_kinematics(model, &mut data, &vec![0.0; model.nv()], &Pose::identity());
-        let neutral = std::array::from_fn(|i| {
-            let (frame, _) = sensor_placement(model, SensorSite::ALL[i]);
-            data.world_from_frame[frame].rotation
-        });
+        let neutral = neutral_orientations(model);
         Calibrator {
             config,
             neutral,
@@ -289,28 +284,12 @@ impl Calibrator {
             let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(m[0], m[1], m[2], m[3]));
             *q.to_rotation_matrix().matrix()
         });
-        let (mut sin_sum, mut cos_sum) = (0.0, 0.0);
-        for site in layout.sites() {
-            let i = site as usize;
-            // Frame-0 z (forward) in the world, if the sensor sat exactly on its frame.
-            let forward = world_from_sensor[i] * self.neutral[i].transpose() * Vector3::z();
-            sin_sum += forward.y;
-            cos_sum += forward.x;
-        }
-        let heading_rad = sin_sum.atan2(cos_sum);
-        let world_from_frame0 = world_from_frame0(heading_rad);
-        let worn = |i: usize| layout.contains(SensorSite::ALL[i]);
+        let (heading_rad, mount) = n_pose_mounts(&self.neutral, &world_from_sensor, layout);
         Some(Calibration {
             layout,
-            mount: std::array::from_fn(|i| {
-                if worn(i) {
-                    self.neutral[i].transpose() * world_from_frame0.transpose() * world_from_sensor[i]
-                } else {
-                    Matrix3::identity()
-                }
-            }),
+            mount,
             gyro_bias: std::array::from_fn(|i| {
-                if worn(i) {
+                if layout.contains(SensorSite::ALL[i]) {
                     self.gyro_sum[i] / self.samples[i] as f64
                 } else {
                     Vector3::zeros()
@@ -319,6 +298,65 @@ impl Calibrator {
             heading_rad,
             timestamp_ns: frame.timestamp_ns,
         })
+    }
+}
+
+/// `frame0_from_f` of each sensor's segment frame f at zero joint angles (index =
+/// [`SensorSite`]).
+pub fn neutral_orientations(model: &Model) -> [Matrix3<f64>; N_SENSORS] {
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &vec![0.0; model.nv()], &Pose::identity());
+    std::array::from_fn(|i| {
+        let (frame, _) = sensor_placement(model, SensorSite::ALL[i]);
+        data.world_from_frame[frame].rotation
+    })
+}
+
+/// The subject's heading (rad, from world x toward world y) and each sensor's
+/// `f_from_sensor` (identity outside `layout`) from the sensors' orientations
+/// `world_from_sensor` in the still N-pose; `neutral` from [`neutral_orientations`].
+fn n_pose_mounts(
+    neutral: &[Matrix3<f64>; N_SENSORS],
+    world_from_sensor: &[Matrix3<f64>; N_SENSORS],
+    layout: SensorLayout,
+) -> (f64, [Matrix3<f64>; N_SENSORS]) {
+    let (mut sin_sum, mut cos_sum) = (0.0, 0.0);
+    for site in layout.sites() {
+        let i = site as usize;
+        // Frame-0 z (forward) in the world, if the sensor sat exactly on its frame.
+        let forward = world_from_sensor[i] * neutral[i].transpose() * Vector3::z();
+        sin_sum += forward.y;
+        cos_sum += forward.x;
+    }
+    let heading_rad = sin_sum.atan2(cos_sum);
+    let world_from_frame0 = world_from_frame0(heading_rad);
+    let mount = std::array::from_fn(|i| {
+        if layout.contains(SensorSite::ALL[i]) {
+            neutral[i].transpose() * world_from_frame0.transpose() * world_from_sensor[i]
+        } else {
+            Matrix3::identity()
+        }
+    });
+    (heading_rad, mount)
+}
+
+impl Calibration {
+    /// The calibration the same still N-pose gives when each sensor's orientation is
+    /// turned by `turn_rad[i]` about world z first (`Rz(turn) world_from_sensor`): the
+    /// subject's heading and the mountings follow; `neutral` from
+    /// [`neutral_orientations`].
+    pub fn turned(&self, neutral: &[Matrix3<f64>; N_SENSORS], turn_rad: &[f64; N_SENSORS]) -> Calibration {
+        let world_from_frame0 = world_from_frame0(self.heading_rad);
+        let world_from_sensor: [Matrix3<f64>; N_SENSORS] = std::array::from_fn(|i| {
+            let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), turn_rad[i]);
+            turn.matrix() * world_from_frame0 * neutral[i] * self.mount[i]
+        });
+        let (heading_rad, mount) = n_pose_mounts(neutral, &world_from_sensor, self.layout);
+        Calibration {
+            mount,
+            heading_rad,
+            ..self.clone()
+        }
     }
 }
 

@@ -2,15 +2,17 @@
 //!
 //! 1. [`calibrate`]: IMU frames → the sensor-to-segment [`calibrate::Calibration`]
 //!    (from a still N-pose).
-//! 2. [`kinematics`]: an IMU frame and the calibration → [`kinematics::RawKinematics`]
+//! 2. [`heading`]: each sensor's heading relative to the pelvis sensor's, from the
+//!    motion; the frame and the calibration turned into the pelvis sensor's world.
+//! 3. [`kinematics`]: an IMU frame and the calibration → [`kinematics::RawKinematics`]
 //!    (closed-form joint angles, gyroscope joint rates, the root sensor's signals, flags).
-//! 3. Filtering into a [`dynamics::State`](crate::dynamics::State): [`causal`] frame by
+//! 4. Filtering into a [`dynamics::State`](crate::dynamics::State): [`causal`] frame by
 //!    frame (delayed, with warm-up and gap flags), or [`zero_phase`] over a whole
 //!    stretch of a recording; both derive the base motion with [`base`].
-//! 4. [`loads`]: the state → Newton–Euler results ([`Data`]) from the configured
+//! 5. [`loads`]: the state → Newton–Euler results ([`Data`]) from the configured
 //!    [`Root`] (right foot: every joint; pelvis: from L5/S1 up) and the
 //!    [`loads::L5S1`] moments and compression.
-//! 5. [`monitor`]: the L5/S1 quantities → alert events.
+//! 6. [`monitor`]: the L5/S1 quantities → alert events.
 //!
 //! Two assemblies of these stages: [`SubjectPipeline`], live (everything allocated in
 //! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing), and
@@ -26,6 +28,7 @@ pub mod base;
 pub mod calibrate;
 pub mod causal;
 pub mod filter;
+pub mod heading;
 pub mod kinematics;
 pub mod loads;
 pub mod monitor;
@@ -45,6 +48,7 @@ use calibrate::{
 };
 use causal::CausalFilter;
 use filter::{FilterError, FilterKind};
+use heading::{HeadingMode, HeadingStage};
 use kinematics::{Kinematics, RawKinematics};
 use loads::{LoadsError, LoadsStage, MissingOutput};
 use monitor::{Alert, Limits, Monitor, MAX_EVENTS_PER_FRAME};
@@ -121,6 +125,8 @@ pub struct PipelineConfig {
     pub max_bridged_gap: u64,
     /// The suit's sensors ([`check_layout`]).
     pub layout: LayoutSource,
+    /// How the sensors' headings are taken (default [`heading::DEFAULT_HEADING_MODE`]).
+    pub headings: HeadingMode,
 }
 
 impl Default for PipelineConfig {
@@ -133,6 +139,7 @@ impl Default for PipelineConfig {
             limits: Limits::default(),
             max_bridged_gap: 10,
             layout: LayoutSource::Declared(SensorLayout::FULL),
+            headings: heading::DEFAULT_HEADING_MODE,
         }
     }
 }
@@ -233,6 +240,18 @@ pub enum Outcome {
     SourceChecked(SourceCheck),
 }
 
+/// Whether `outcome` kept the calibration in use with the new source's gyroscope
+/// biases.
+fn kept_new_biases(outcome: &Outcome) -> bool {
+    matches!(
+        outcome,
+        Outcome::SourceChecked(SourceCheck {
+            decision: SourceDecision::Kept,
+            ..
+        })
+    )
+}
+
 /// Checks a model against the wire format's sizes and the configuration's limits;
 /// the loads stage from the configuration's root.
 fn check_model(model: &Model, config: &PipelineConfig) -> Result<LoadsStage, PipelineError> {
@@ -267,6 +286,16 @@ fn calibration_stage(model: &Model, config: &PipelineConfig) -> Calibrator {
     )
 }
 
+/// The heading stage of `config`.
+fn heading_stage(model: &Model, config: &PipelineConfig) -> HeadingStage {
+    HeadingStage::new(
+        model,
+        config.headings,
+        initial_layout(config.layout),
+        config.rate_hz,
+    )
+}
+
 /// The raw kinematics stage for `model`, a suit of `layout` and the base sensor of
 /// `root`, checked against the wire format.
 fn kinematics_stage(
@@ -289,6 +318,7 @@ pub struct SubjectPipeline {
     pub config: PipelineConfig,
     calibrator: Calibrator,
     pub calibration: Option<Calibration>,
+    pub headings: HeadingStage,
     pub kinematics: Kinematics,
     /// The raw kinematics stage's output.
     pub raw: RawKinematics,
@@ -330,6 +360,7 @@ impl SubjectPipeline {
         Ok(SubjectPipeline {
             calibrator: calibration_stage(model, &config),
             calibration: None,
+            headings: heading_stage(model, &config),
             kinematics,
             raw: RawKinematics::new(model),
             delay_ns: (filter.delay_samples() / config.rate_hz * 1e9).round() as u64,
@@ -437,6 +468,8 @@ impl SubjectPipeline {
             CalibrationStep::First { heading_rad } => {
                 if let Some(c) = &self.calibration {
                     self.kinematics.set_layout(model, c.layout, &mut self.raw);
+                    self.headings.set_layout(model, c.layout);
+                    self.headings.calibrated(c);
                 }
                 self.kinematics.start_at_n_pose(model, heading_rad, &mut self.raw);
                 self.last_sequence = None;
@@ -464,8 +497,12 @@ impl SubjectPipeline {
         // go to the N-pose at once.
         if let Some(c) = self.calibration.as_ref().filter(|_| replaced) {
             if self.kinematics.set_layout(model, c.layout, &mut self.raw) {
+                self.headings.set_layout(model, c.layout);
                 self.last_sequence = None;
             }
+        }
+        if let (Some(c), true) = (&self.calibration, replaced || kept_new_biases(&outcome)) {
+            self.headings.calibrated(c);
         }
         // Sequence gaps: bridge short ones by holding the last sample.
         match self.last_sequence {
@@ -483,7 +520,8 @@ impl SubjectPipeline {
         let Some(calibration) = &self.calibration else {
             return Ok(Outcome::WaitingForNPose(0, 0));
         };
-        self.kinematics.process(frame, calibration, &mut self.raw);
+        let (turned, calibration) = self.headings.process(frame, calibration);
+        self.kinematics.process(turned, calibration, &mut self.raw);
         let filter_flags = self.filter.process(&self.raw, &mut self.state);
         self.estimate_time_ns = frame.timestamp_ns.saturating_sub(self.delay_ns);
         while self.load_pending > 0 && self.load_schedule[0].0 <= self.estimate_time_ns {
@@ -493,7 +531,7 @@ impl SubjectPipeline {
         }
         let l5s1 = self.loads.process(model, &self.state, &mut self.data)?;
         self.compression_n = l5s1.compression_n;
-        self.flags = self.raw.flags | filter_flags | root_flags(self.config.root);
+        self.flags = self.raw.flags | filter_flags | root_flags(self.config.root) | self.headings.flags();
         if self.calibration_unverified() {
             self.flags |= flags::UNVERIFIED_CALIBRATION;
         }

@@ -1,6 +1,7 @@
 //! A 16-sensor STT-IWS suit on the body model: each sensor rides on a segment and
 //! reports what a real IMU would, from the model's exact kinematics, through a seeded
-//! sensor model (mounting misalignment, orientation noise, heading drift, accelerometer
+//! sensor model (mounting misalignment, orientation noise, per-sensor heading offset
+//! and drift, accelerometer
 //! and gyroscope noise and bias, dropouts, timestamp jitter). A smaller suit wears a
 //! [`SensorLayout`]: the other sensors are left out of its frames, with the same noise
 //! on the sensors it keeps.
@@ -41,6 +42,44 @@ impl Noise {
     }
 }
 
+/// Per-sensor heading errors on top of a [`Noise`] model (`--heading-offset-deg`,
+/// `--heading-drift-deg-per-min`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HeadingErrors {
+    /// Largest constant offset, deg (uniform in ±this per sensor); 0: none.
+    pub offset_deg: f64,
+    /// Largest drift, deg/min (uniform in ±this per sensor); `None`: the noise model's.
+    pub drift_deg_per_min: Option<f64>,
+}
+
+/// Heading offsets accepted, deg.
+pub const HEADING_OFFSET_RANGE_DEG: std::ops::RangeInclusive<f64> = 0.0..=180.0;
+/// Heading drift rates accepted, deg/min.
+pub const HEADING_DRIFT_RANGE_DEG_PER_MIN: std::ops::RangeInclusive<f64> = 0.0..=60.0;
+
+impl HeadingErrors {
+    /// `noise` with these heading errors.
+    pub fn apply(self, noise: NoiseConfig) -> NoiseConfig {
+        NoiseConfig {
+            heading_offset_deg: self.offset_deg,
+            heading_drift_deg_per_min: self.drift_deg_per_min.unwrap_or(noise.heading_drift_deg_per_min),
+            ..noise
+        }
+    }
+
+    /// The command-line options that give these errors (empty for none).
+    pub fn options(self) -> String {
+        let mut s = String::new();
+        if self.offset_deg != 0.0 {
+            s.push_str(&format!(" --heading-offset-deg {}", self.offset_deg));
+        }
+        if let Some(d) = self.drift_deg_per_min {
+            s.push_str(&format!(" --heading-drift-deg-per-min {d}"));
+        }
+        s
+    }
+}
+
 /// Sensor imperfections. All zero: exact values.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseConfig {
@@ -48,8 +87,13 @@ pub struct NoiseConfig {
     pub misalignment_deg: f64,
     /// Orientation noise, deg RMS per axis.
     pub orientation_noise_deg: f64,
-    /// Largest heading drift rate about world z, deg/min (fixed per sensor).
+    /// Largest heading drift rate about world z, deg/min (fixed per sensor, uniform in
+    /// ±this).
     pub heading_drift_deg_per_min: f64,
+    /// Largest constant heading offset about world z, deg (fixed per sensor, uniform in
+    /// ±this): each sensor's fusion keeps its own heading (its own magnetometer, or
+    /// none), so the sensors' world frames differ by a turn about the vertical.
+    pub heading_offset_deg: f64,
     /// m/s^2 RMS per axis, and the largest constant bias.
     pub acc_noise: f64,
     pub acc_bias: f64,
@@ -69,6 +113,7 @@ impl NoiseConfig {
         misalignment_deg: 0.0,
         orientation_noise_deg: 0.0,
         heading_drift_deg_per_min: 0.0,
+        heading_offset_deg: 0.0,
         acc_noise: 0.0,
         acc_bias: 0.0,
         gyro_noise: 0.0,
@@ -83,6 +128,7 @@ impl NoiseConfig {
         misalignment_deg: 10.0,
         orientation_noise_deg: 0.5,
         heading_drift_deg_per_min: 1.0,
+        heading_offset_deg: 0.0,
         acc_noise: 0.05,
         acc_bias: 0.05,
         gyro_noise: 0.01,
@@ -103,7 +149,12 @@ struct Mount {
     gyro_bias: Vector3<f64>,
     /// rad/s about world z
     heading_drift: f64,
+    /// rad about world z
+    heading_offset: f64,
 }
+
+/// Seed of the heading offsets' random stream, mixed into the suit's seed.
+const HEADING_OFFSET_STREAM: u64 = 0x4845_4144_494e_4753;
 
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
@@ -126,8 +177,8 @@ pub struct Suit {
     rng: ChaCha8Rng,
     /// `world_R_frame0`
     pub world_from_frame0: Matrix3<f64>,
-    /// Sensor time of the first frame, ns: heading drift starts from zero there (the
-    /// suit's fusion aligns its sensors' headings when it starts).
+    /// Sensor time of the first frame, ns: heading drift starts from zero there (each
+    /// sensor's constant offset on top).
     start_ns: Option<u64>,
     /// The sensors worn (the others never report).
     layout: SensorLayout,
@@ -136,6 +187,8 @@ pub struct Suit {
 impl Suit {
     pub fn new(model: &Model, noise: NoiseConfig, seed: u64, heading: f64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // A stream of its own, so a suit without offsets draws what it always drew.
+        let mut offsets = ChaCha8Rng::seed_from_u64(seed ^ HEADING_OFFSET_STREAM);
         let mounts = SensorSite::ALL
             .iter()
             .map(|&site| {
@@ -155,6 +208,7 @@ impl Suit {
                     gyro_bias: random_vector(&mut rng, noise.gyro_bias),
                     heading_drift: rng.gen_range(-1.0..=1.0) * noise.heading_drift_deg_per_min.to_radians()
                         / 60.0,
+                    heading_offset: offsets.gen_range(-1.0..=1.0) * noise.heading_offset_deg.to_radians(),
                 }
             })
             .collect();
@@ -172,6 +226,13 @@ impl Suit {
     pub fn with_layout(mut self, layout: SensorLayout) -> Self {
         self.layout = layout;
         self
+    }
+
+    /// Heading error of each sensor's world frame at `t_s` seconds after the suit's first
+    /// frame, rad about world z (offset plus drift).
+    pub fn heading_error(&self, site: SensorSite, t_s: f64) -> f64 {
+        let m = &self.mounts[site as usize];
+        m.heading_offset + m.heading_drift * t_s
     }
 
     /// `frame_R_sensor` of each sensor (the misalignment a calibration must find).
@@ -219,7 +280,8 @@ impl Suit {
             // a - g at the sensor point, in the segment frame.
             let specific = data.acc[m.frame] + data.omega_dot[m.frame].cross(&r) + w.cross(&w.cross(&r));
             let world_from_segment = self.world_from_frame0 * pose.rotation;
-            let drift = Rotation3::from_axis_angle(&Vector3::z_axis(), m.heading_drift * t_s);
+            let drift =
+                Rotation3::from_axis_angle(&Vector3::z_axis(), m.heading_offset + m.heading_drift * t_s);
             let mut world_from_sensor = *drift.matrix() * world_from_segment * m.rotation;
             if n.orientation_noise_deg > 0.0 {
                 let e = Vector3::new(
