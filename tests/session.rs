@@ -399,7 +399,25 @@ mod offline {
                 // Without the rate columns the rates are derived: the offline L5/S1
                 // loads (from differentiated filtered angles; the stance foot taken as
                 // not turning) stay within 1 N m and 20 N.
-                let (no_rate_loads, _) = analyse(&p("no_rates.csv.ergo"), "no_rates");
+                // Headings cannot be estimated without measured rates: both sides take
+                // them as reported here.
+                let shared = |file: &str, out: &str| {
+                    let args = [
+                        "analyze",
+                        file,
+                        mode,
+                        "--headings",
+                        "shared",
+                        "--no-plot",
+                        "--out",
+                        &p(out),
+                    ];
+                    let (ok, _, err) = ergostream(&args);
+                    assert!(ok, "{err}");
+                    table(&dir.path().join(out).join("loads.csv"))
+                };
+                let loads = shared(session.to_str().unwrap(), "original_shared");
+                let no_rate_loads = shared(&p("no_rates.csv.ergo"), "no_rates");
                 assert_eq!(no_rate_loads.len(), loads.len());
                 for (a, b) in loads.iter().zip(&no_rate_loads) {
                     let last = a.len() - 1;

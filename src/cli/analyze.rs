@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use super::run::RootArg;
+use super::run::{HeadingsArg, RootArg};
 use super::BodyArgs;
 use ergostream::pipeline::recording::FrameScreen;
 use ergostream::pipeline::{PipelineConfig, Root};
@@ -34,6 +34,10 @@ pub struct AnalyzeArgs {
     /// Where the Newton–Euler pass starts (overrides the configuration's `root`).
     #[arg(long, value_enum)]
     pub root: Option<RootArg>,
+    /// How the sensors' headings are taken (overrides the configuration's
+    /// `headings`).
+    #[arg(long, value_enum)]
+    pub headings: Option<HeadingsArg>,
     /// No PNG plot.
     #[arg(long)]
     pub no_plot: bool,
@@ -68,6 +72,10 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         root: match args.root {
             Some(r) => r.root(),
             None => service.root_choice()?,
+        },
+        headings: match args.headings {
+            Some(h) => h.mode(),
+            None => service.heading_mode()?,
         },
         ..PipelineConfig::default()
     };

@@ -64,6 +64,10 @@ pub struct RunArgs {
     /// Where the Newton–Euler pass starts (overrides the configuration's `root`).
     #[arg(long, value_enum)]
     pub root: Option<RootArg>,
+    /// How the sensors' headings are taken (overrides the configuration's
+    /// `headings`).
+    #[arg(long, value_enum)]
+    pub headings: Option<HeadingsArg>,
     /// Every subject's sensor layout (overrides the configuration): detect, full,
     /// lower-body, upper-body, trunk, or sensor names separated by commas.
     #[arg(long)]
@@ -86,6 +90,9 @@ fn resolve(args: &RunArgs) -> Result<ServiceConfig> {
     if let Some(f) = &args.filter {
         config.filter = f.clone();
     }
+    if let Some(h) = args.headings {
+        config.headings = h.mode().name().into();
+    }
     if let Some(r) = args.root {
         config.root = r.root().name().into();
     }
@@ -107,8 +114,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .enable_all()
         .build()?;
     eprintln!(
-        "ergostream run: serving subjects {:?} with filter {}, root {} (Ctrl-C to stop)",
-        config.subjects, config.filter, config.root
+        "ergostream run: serving subjects {:?} with filter {}, root {}, headings {} (Ctrl-C to stop)",
+        config.subjects, config.filter, config.root, config.headings
     );
     let stop = Arc::new(AtomicBool::new(false));
     let reports = runtime.block_on(supervise(

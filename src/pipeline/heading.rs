@@ -179,6 +179,8 @@ struct Edge {
 /// The heading stage of one subject; allocated once, allocates nothing per frame.
 pub struct HeadingStage {
     mode: HeadingMode,
+    /// The layout the joints were found for.
+    layout: Option<SensorLayout>,
     edges: Vec<Edge>,
     neutral: [Matrix3<f64>; N_SENSORS],
     /// Bias-corrected gyroscope of the previous frame, sensor frame, rad/s, and which
@@ -213,6 +215,7 @@ impl HeadingStage {
         let period_s = 1.0 / rate_hz;
         let mut stage = HeadingStage {
             mode,
+            layout: None,
             edges: Vec::new(),
             neutral: neutral_orientations(model),
             last_omega: [Vector3::zeros(); N_SENSORS],
@@ -239,8 +242,12 @@ impl HeadingStage {
     }
 
     /// The joints of `layout` whose two sides are measured (allocates; at a
-    /// calibration, not per frame). Estimates start again.
+    /// calibration, not per frame). A new layout's estimates start again.
     pub fn set_layout(&mut self, model: &Model, layout: SensorLayout) {
+        if self.layout == Some(layout) {
+            return;
+        }
+        self.layout = Some(layout);
         self.edges = if self.mode == HeadingMode::Motion {
             edges(model, layout)
         } else {
@@ -269,8 +276,6 @@ impl HeadingStage {
     /// estimates, refined from here on until settled.
     pub fn calibrated(&mut self, calibration: &Calibration) {
         for e in &mut self.edges {
-            e.parent_arm = calibration.mount[e.parent].transpose() * e.parent_arm_in_segment;
-            e.child_arm = calibration.mount[e.child].transpose() * e.child_arm_in_segment;
             e.since_calibration = e.now;
             e.fixed = e.now.settled();
         }
@@ -279,8 +284,18 @@ impl HeadingStage {
             (world_from_frame0 * self.neutral[i] * calibration.mount[i]).transpose() * Vector3::z()
         });
         self.at_calibration_rad = self.now_rad;
-        self.turned =
-            (self.mode == HeadingMode::Motion).then(|| calibration.turned(&self.neutral, &self.turns()));
+        self.turn(calibration);
+    }
+
+    /// Turns `calibration` by the headings at calibration; the lever arms follow its
+    /// mountings.
+    fn turn(&mut self, calibration: &Calibration) {
+        let turned = calibration.turned(&self.neutral, &self.turns());
+        for e in &mut self.edges {
+            e.parent_arm = turned.mount[e.parent].transpose() * e.parent_arm_in_segment;
+            e.child_arm = turned.mount[e.child].transpose() * e.child_arm_in_segment;
+        }
+        self.turned = Some(turned);
     }
 
     /// Turns about z that take each sensor's world into the pelvis sensor's, rad.
@@ -431,7 +446,7 @@ impl HeadingStage {
         self.now_rad = now;
         if at_calibration != self.at_calibration_rad {
             self.at_calibration_rad = at_calibration;
-            self.turned = Some(calibration.turned(&self.neutral, &self.turns()));
+            self.turn(calibration);
         }
         for e in &mut self.edges {
             e.fixed |= e.since_calibration.settled();

@@ -240,15 +240,17 @@ pub enum Outcome {
     SourceChecked(SourceCheck),
 }
 
-/// Whether `outcome` kept the calibration in use with the new source's gyroscope
-/// biases.
-fn kept_new_biases(outcome: &Outcome) -> bool {
+/// Whether `outcome` put a calibration in use that later stages have not seen: a
+/// re-calibration, or a new source's window that replaced the calibration or kept it
+/// with its own gyroscope biases.
+fn calibration_changed(outcome: &Outcome) -> bool {
     matches!(
         outcome,
-        Outcome::SourceChecked(SourceCheck {
-            decision: SourceDecision::Kept,
-            ..
-        })
+        Outcome::Recalibrated { .. }
+            | Outcome::SourceChecked(SourceCheck {
+                decision: SourceDecision::Kept | SourceDecision::Replaced { .. },
+                ..
+            })
     )
 }
 
@@ -501,7 +503,7 @@ impl SubjectPipeline {
                 self.last_sequence = None;
             }
         }
-        if let (Some(c), true) = (&self.calibration, replaced || kept_new_biases(&outcome)) {
+        if let (Some(c), true) = (&self.calibration, calibration_changed(&outcome)) {
             self.headings.calibrated(c);
         }
         // Sequence gaps: bridge short ones by holding the last sample.

@@ -1,4 +1,4 @@
-//! The offline assembly, for a recording known in whole: calibration → raw kinematics
+//! The offline assembly, for a recording known in whole: calibration → headings → raw kinematics
 //! → contiguous stretches (short gaps interpolated) → zero-phase filter (the paper's
 //! Butterworth, forward and backward) with central differences → loads → monitor.
 //! Nothing is delayed: each output describes its own frame.
@@ -16,14 +16,15 @@
 use ergostream_proto::ImuFrame;
 
 use super::calibrate::{Calibration, CalibrationStep, Calibrator};
+use super::heading::HeadingStage;
 use super::kinematics::{Kinematics, RawKinematics};
 use super::loads::LoadsStage;
 use super::monitor::{Alert, Monitor};
 use super::recording::{to_array, Row};
 use super::zero_phase::{Stretch, ZeroPhaseFilter};
 use super::{
-    calibration_stage, check_model, initial_layout, kinematics_stage, root_flags, Outcome, PipelineConfig,
-    PipelineError, PAPER_CUTOFF_HZ, PAPER_ORDER,
+    calibration_changed, calibration_stage, check_model, heading_stage, initial_layout, kinematics_stage,
+    root_flags, Outcome, PipelineConfig, PipelineError, PAPER_CUTOFF_HZ, PAPER_ORDER,
 };
 use crate::dynamics::{Data, RneaError, State};
 use crate::model::Model;
@@ -43,6 +44,7 @@ const PREALLOCATED: usize = 1 << 16;
 pub struct OfflinePipeline {
     calibrator: Calibrator,
     calibration: Option<Calibration>,
+    headings: HeadingStage,
     kinematics: Kinematics,
     raw: RawKinematics,
     /// The current stretch's unfiltered samples from the current window's start.
@@ -76,6 +78,7 @@ impl OfflinePipeline {
         Ok(OfflinePipeline {
             calibrator: calibration_stage(model, &config),
             calibration: None,
+            headings: heading_stage(model, &config),
             kinematics: kinematics_stage(model, initial_layout(config.layout), false, config.root)?,
             raw: RawKinematics::new(model),
             stretch: Stretch::with_capacity(model.nv(), capacity),
@@ -121,6 +124,8 @@ impl OfflinePipeline {
             CalibrationStep::First { heading_rad } => {
                 if let Some(c) = &self.calibration {
                     self.kinematics.set_layout(model, c.layout, &mut self.raw);
+                    self.headings.set_layout(model, c.layout);
+                    self.headings.calibrated(c);
                 }
                 self.kinematics.start_at_n_pose(model, heading_rad, &mut self.raw);
                 return Ok(Outcome::Calibrated { heading_rad });
@@ -133,7 +138,11 @@ impl OfflinePipeline {
         let Some(calibration) = &self.calibration else {
             return Ok(Outcome::WaitingForNPose(0, 0));
         };
-        self.kinematics.process(frame, calibration, &mut self.raw);
+        if calibration_changed(&outcome) {
+            self.headings.calibrated(calibration);
+        }
+        let (turned, calibration) = self.headings.process(frame, calibration);
+        self.kinematics.process(turned, calibration, &mut self.raw);
         if let Some((last_sequence, _)) = self.stretch.last() {
             match frame.sequence.checked_sub(last_sequence.saturating_add(1)) {
                 Some(gap) if gap <= MAX_INTERPOLATED_GAP => {

@@ -1,5 +1,5 @@
 //! The service configuration file (`deploy/ergostream.toml`): subjects, filter, root,
-//! limits, sensor layouts.
+//! headings, limits, sensor layouts.
 
 use std::path::{Path, PathBuf};
 
@@ -8,6 +8,7 @@ use serde::Deserialize;
 use crate::files::{read_config, toml_error, ReadError};
 use crate::model::layout::{LayoutError, SensorLayout};
 use crate::pipeline::calibrate::LayoutSource;
+use crate::pipeline::heading::{HeadingMode, DEFAULT_HEADING_MODE};
 use crate::pipeline::monitor::{Limits, LimitsError};
 use crate::pipeline::{
     check_layout, filter_choice, FilterChoice, PipelineError, Root, DEFAULT_FILTER, DEFAULT_ROOT, FILTERS,
@@ -36,6 +37,8 @@ pub enum InvalidConfig {
     Filter(String),
     #[error("root: unknown `{0}` (known: {known})", known = Root::ALL.map(|r| r.name()).join(", "))]
     Root(String),
+    #[error("headings: unknown `{0}` (known: {known})", known = HeadingMode::ALL.map(|m| m.name()).join(", "))]
+    Headings(String),
     #[error("cumulative_period_s: {0}: must be a positive number of seconds")]
     CumulativePeriod(f64),
     #[error("{key}: {source}")]
@@ -75,6 +78,9 @@ pub struct ServiceConfig {
     pub filter: String,
     /// Where the Newton–Euler pass starts: `right-foot` or `pelvis`.
     pub root: String,
+    /// How the sensors' headings are taken: `motion` (each estimated from the motion
+    /// relative to the pelvis sensor's) or `shared` (as reported).
+    pub headings: String,
     /// Cumulative load is published this often, s (sensor time).
     pub cumulative_period_s: f64,
     /// Limits for every subject...
@@ -100,6 +106,7 @@ impl Default for ServiceConfig {
             subjects: vec![1],
             filter: DEFAULT_FILTER.into(),
             root: DEFAULT_ROOT.name().into(),
+            headings: DEFAULT_HEADING_MODE.name().into(),
             cumulative_period_s: 1.0,
             limits: Limits::default(),
             subject: Default::default(),
@@ -140,6 +147,7 @@ impl ServiceConfig {
             return Err(InvalidConfig::Filter(self.filter.clone()));
         }
         self.root_choice()?;
+        self.heading_mode()?;
         if !(self.cumulative_period_s > 0.0 && self.cumulative_period_s.is_finite()) {
             return Err(InvalidConfig::CumulativePeriod(self.cumulative_period_s));
         }
@@ -171,6 +179,11 @@ impl ServiceConfig {
     /// The root the configuration names (checked by [`Self::validate`]).
     pub fn root_choice(&self) -> Result<Root, InvalidConfig> {
         Root::from_name(&self.root).ok_or_else(|| InvalidConfig::Root(self.root.clone()))
+    }
+
+    /// The heading mode the configuration names (checked by [`Self::validate`]).
+    pub fn heading_mode(&self) -> Result<HeadingMode, InvalidConfig> {
+        HeadingMode::from_name(&self.headings).ok_or_else(|| InvalidConfig::Headings(self.headings.clone()))
     }
 
     pub fn limits_for(&self, subject: u32) -> Limits {
@@ -219,6 +232,13 @@ mod tests {
         );
         let c = ServiceConfig::parse("root = \"pelvis\"\n", file).unwrap();
         assert_eq!(c.root_choice().unwrap(), Root::Pelvis);
+        let e = ServiceConfig::parse("headings = \"magnetic\"\n", file)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "service.toml: headings: unknown `magnetic` (known: shared, motion)"
+        );
         let e = ServiceConfig::parse("root = \"hips\"\n", file)
             .unwrap_err()
             .to_string();

@@ -373,6 +373,7 @@ pub async fn supervise(
     config.validate()?;
     let filter = config.filter_choice()?;
     let root = config.root_choice()?;
+    let headings = config.heading_mode()?;
     let mut tasks = tokio::task::JoinSet::new();
     for &subject in &config.subjects {
         let pipeline = PipelineConfig {
@@ -380,6 +381,7 @@ pub async fn supervise(
             root,
             limits: config.limits_for(subject),
             layout: config.layout_for(subject),
+            headings,
             ..PipelineConfig::default()
         };
         let (settings, model, stop) = (settings.clone(), model.clone(), stop.clone());
