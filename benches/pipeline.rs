@@ -11,6 +11,7 @@ use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
 use ergostream::pipeline::calibrate::LayoutSource;
 use ergostream::pipeline::filter::{ChannelFilter, FilterKind};
+use ergostream::pipeline::heading::HeadingMode;
 use ergostream::pipeline::loads::LoadsStage;
 use ergostream::pipeline::{filter_choice, Outcome, PipelineConfig, Root, SubjectPipeline};
 use ergostream::service::fill_outputs;
@@ -30,32 +31,43 @@ fn frames() -> (ergostream::model::Model, Vec<ImuFrame>) {
 
 fn bench(c: &mut Criterion) {
     let (model, frames) = frames();
-    // The full suit with each filter and from each root, and the lower-body suit (8
-    // sensors) with the default filter.
+    // The full suit with each filter, from each root and with the headings as reported,
+    // and the lower-body suit (8 sensors) with the default filter.
     let lower = SensorLayout::named("lower-body").unwrap();
-    for (name, layout, root, bench) in [
+    for (name, layout, root, headings, bench) in [
         (
             "sg-gyro",
             SensorLayout::FULL,
             Root::RightFoot,
+            HeadingMode::Motion,
             "pipeline_frame_sg-gyro",
+        ),
+        (
+            "sg-gyro",
+            SensorLayout::FULL,
+            Root::RightFoot,
+            HeadingMode::Shared,
+            "pipeline_frame_sg-gyro_shared-headings",
         ),
         (
             "paper",
             SensorLayout::FULL,
             Root::RightFoot,
+            HeadingMode::Motion,
             "pipeline_frame_paper",
         ),
         (
             "sg-gyro",
             SensorLayout::FULL,
             Root::Pelvis,
+            HeadingMode::Motion,
             "pipeline_frame_sg-gyro_pelvis",
         ),
         (
             "sg-gyro",
             lower,
             Root::RightFoot,
+            HeadingMode::Motion,
             "pipeline_frame_sg-gyro_lower-body",
         ),
     ] {
@@ -63,6 +75,7 @@ fn bench(c: &mut Criterion) {
             filter: filter_choice(name).unwrap(),
             layout: LayoutSource::Declared(layout),
             root,
+            headings,
             ..PipelineConfig::default()
         };
         let mut p = SubjectPipeline::new(&model, config).unwrap();

@@ -376,7 +376,7 @@ mod offline {
                     table(&dir.path().join(out).join("joints.csv")),
                 )
             };
-            let (loads, joints) = analyse(session.to_str().unwrap(), "original");
+            let (loads, _) = analyse(session.to_str().unwrap(), "original");
             let (csv_loads, _) = analyse(&p("s.csv.ergo"), "csv");
             assert_eq!(csv_loads.len(), loads.len(), "{mode}");
             let mut moved = 0;
@@ -399,8 +399,9 @@ mod offline {
                 // Without the rate columns the rates are derived: the offline L5/S1
                 // loads (from differentiated filtered angles; the stance foot taken as
                 // not turning) stay within 1 N m and 20 N.
-                // Headings cannot be estimated without measured rates: both sides take
-                // them as reported here.
+                // Headings cannot be estimated without measured rates and free
+                // accelerations (the no-rates table, the orientation-only .sto): those
+                // compare with the session analysed with the headings as reported.
                 let shared = |file: &str, out: &str| {
                     let args = [
                         "analyze",
@@ -414,12 +415,15 @@ mod offline {
                     ];
                     let (ok, _, err) = ergostream(&args);
                     assert!(ok, "{err}");
-                    table(&dir.path().join(out).join("loads.csv"))
+                    (
+                        table(&dir.path().join(out).join("loads.csv")),
+                        table(&dir.path().join(out).join("joints.csv")),
+                    )
                 };
-                let loads = shared(session.to_str().unwrap(), "original_shared");
-                let no_rate_loads = shared(&p("no_rates.csv.ergo"), "no_rates");
-                assert_eq!(no_rate_loads.len(), loads.len());
-                for (a, b) in loads.iter().zip(&no_rate_loads) {
+                let (shared_loads, shared_joints) = shared(session.to_str().unwrap(), "original_shared");
+                let (no_rate_loads, _) = shared(&p("no_rates.csv.ergo"), "no_rates");
+                assert_eq!(no_rate_loads.len(), shared_loads.len());
+                for (a, b) in shared_loads.iter().zip(&no_rate_loads) {
                     let last = a.len() - 1;
                     for (k, tol) in [(3, 1.0), (4, 1.0), (5, 1.0), (last, 20.0)] {
                         let (x, y) = (a[k], b[k]);
@@ -444,9 +448,9 @@ mod offline {
                         );
                     }
                 }
-                let (_, sto_joints) = analyse(&p("s.sto.ergo"), "sto");
-                assert_eq!(sto_joints.len(), joints.len());
-                for (a, b) in joints.iter().zip(&sto_joints) {
+                let (_, sto_joints) = shared(&p("s.sto.ergo"), "sto");
+                assert_eq!(sto_joints.len(), shared_joints.len());
+                for (a, b) in shared_joints.iter().zip(&sto_joints) {
                     for (x, y) in a[2..].iter().zip(&b[2..]) {
                         assert!((x - y).abs() <= 1e-5, "t={}: {x} vs {y}", a[0]);
                     }

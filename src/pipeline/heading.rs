@@ -41,7 +41,7 @@
 //! reported.
 
 use ergostream_proto::{flags, status, ImuFrame, SensorSite, N_SENSORS};
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use super::angles::AnglePlan;
 use super::calibrate::{neutral_orientations, sample_rotation, Calibration};
@@ -100,12 +100,18 @@ pub const FORGET_S2: f64 = 5.0;
 /// Tilt from the N-pose (rad, 20°) above which a segment with an unsettled heading
 /// flags the output.
 pub const TILT_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
-/// Frames the band-pass runs before the fit reads it; its slow mean starts as their
-/// average.
-const WARM_UP_FRAMES: u32 = 50;
-/// Frames without a sensor's sample over which its rate is still differenced and the
-/// band-pass of its joints held.
-const MAX_HELD_GAP: u32 = 10;
+/// Observations the band-pass runs before the fit reads it; its slow mean starts as
+/// their average.
+const WARM_UP_OBSERVATIONS: u32 = 12;
+/// Every this many frames the joints are observed (25 Hz at 100 Hz: the band below
+/// [`LOWPASS_HZ`] is what the fit reads, and the rates differenced over four frames
+/// carry a quarter of the noise of one).
+pub const OBSERVE_EVERY: u64 = 4;
+/// Frames over which a sensor's rate is still differenced.
+const MAX_RATE_GAP: u64 = 3 * OBSERVE_EVERY;
+/// Observations in a row without both sides of a joint over which its band-pass is
+/// held; more restart it.
+const MAX_HELD_GAP: u32 = 3;
 /// Frames between updates of the headings and the turned calibration.
 const UPDATE_EVERY: u32 = 10;
 
@@ -165,10 +171,10 @@ struct Edge {
     /// from).
     acc: [Vector3<f64>; 4],
     /// Frames since the band-pass (re)started; the fit takes its output from
-    /// [`WARM_UP_FRAMES`] on.
+    /// [`WARM_UP_OBSERVATIONS`] on.
     warm: u32,
-    /// Frames in a row without both sides; more than [`MAX_HELD_GAP`] restart the
-    /// band-pass.
+    /// Observations in a row without both sides; more than [`MAX_HELD_GAP`] restart
+    /// the band-pass.
     missing: u32,
     now: Sums,
     since_calibration: Sums,
@@ -186,8 +192,10 @@ pub struct HeadingStage {
     /// Bias-corrected gyroscope of the previous frame, sensor frame, rad/s, and which
     /// sensors it holds.
     last_omega: [Vector3<f64>; N_SENSORS],
-    /// Frames since each sensor's `last_omega` (above [`MAX_HELD_GAP`]: none).
-    omega_age: [u32; N_SENSORS],
+    /// The frame count when each sensor's `last_omega` was taken (0: never).
+    omega_tick: [u64; N_SENSORS],
+    /// Frames processed.
+    tick: u64,
     period_s: f64,
     lowpass: f64,
     highpass: f64,
@@ -195,6 +203,9 @@ pub struct HeadingStage {
     pub now_rad: [f64; N_SENSORS],
     /// The same when the calibration's still N-pose was seen.
     pub at_calibration_rad: [f64; N_SENSORS],
+    /// `cos`, `sin` of half of `now_rad` and of `now_rad` per sensor: the turn `Rz(-now_rad)`
+    /// that takes its frames into the pelvis sensor's world.
+    turn_now: [[f64; 4]; N_SENSORS],
     /// The sensors whose headings are estimated (joined to the pelvis through
     /// measured segments).
     pub estimated: SensorLayout,
@@ -213,18 +224,21 @@ impl HeadingStage {
     /// The stage for a suit of `layout` at `rate_hz`.
     pub fn new(model: &Model, mode: HeadingMode, layout: SensorLayout, rate_hz: f64) -> Self {
         let period_s = 1.0 / rate_hz;
+        let interval_s = OBSERVE_EVERY as f64 * period_s;
         let mut stage = HeadingStage {
             mode,
             layout: None,
             edges: Vec::new(),
             neutral: neutral_orientations(model),
             last_omega: [Vector3::zeros(); N_SENSORS],
-            omega_age: [u32::MAX; N_SENSORS],
+            omega_tick: [0; N_SENSORS],
+            tick: 0,
             period_s,
-            lowpass: 1.0 - (-std::f64::consts::TAU * LOWPASS_HZ * period_s).exp(),
-            highpass: 1.0 - (-std::f64::consts::TAU * HIGHPASS_HZ * period_s).exp(),
+            lowpass: 1.0 - (-std::f64::consts::TAU * LOWPASS_HZ * interval_s).exp(),
+            highpass: 1.0 - (-std::f64::consts::TAU * HIGHPASS_HZ * interval_s).exp(),
             now_rad: [0.0; N_SENSORS],
             at_calibration_rad: [0.0; N_SENSORS],
+            turn_now: [[1.0, 0.0, 1.0, 0.0]; N_SENSORS],
 
             estimated: SensorLayout::from_mask(0),
             up_at_calibration: [Vector3::z(); N_SENSORS],
@@ -259,6 +273,7 @@ impl HeadingStage {
         }
         self.estimated = SensorLayout::from_mask(estimated);
         self.now_rad = [0.0; N_SENSORS];
+        self.turn_now = [[1.0, 0.0, 1.0, 0.0]; N_SENSORS];
         self.at_calibration_rad = [0.0; N_SENSORS];
         self.settling = false;
         self.turned = None;
@@ -317,7 +332,10 @@ impl HeadingStage {
         if self.turned.is_none() {
             self.calibrated(calibration);
         }
-        self.observe(frame, calibration);
+        self.tick += 1;
+        if self.tick % OBSERVE_EVERY == 0 {
+            self.observe(frame, calibration);
+        }
         self.frames += 1;
         if self.frames >= UPDATE_EVERY {
             self.frames = 0;
@@ -326,16 +344,24 @@ impl HeadingStage {
         self.frame = *frame;
         let valid = frame.valid_mask;
         for (i, sample) in self.frame.samples.iter_mut().enumerate() {
-            let turn = self.now_rad[i];
-            if valid & (1 << i) == 0 || turn == 0.0 {
+            if valid & (1 << i) == 0 || self.now_rad[i] == 0.0 {
                 continue;
             }
-            let by = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -turn);
+            // Rz(-a) ⊗ q with Rz(-a) = (cos a/2, 0, 0, -sin a/2), and Rz(-a) v.
+            let [half_cos, half_sin, cos, sin] = self.turn_now[i];
             let [w, x, y, z] = sample.orientation_wxyz.map(f64::from);
-            let q = by * UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z));
-            sample.orientation_wxyz = [q.w as f32, q.i as f32, q.j as f32, q.k as f32];
-            let a = by * Vector3::from(sample.free_acc_world.map(f64::from));
-            sample.free_acc_world = [a.x as f32, a.y as f32, a.z as f32];
+            sample.orientation_wxyz = [
+                (half_cos * w + half_sin * z) as f32,
+                (half_cos * x + half_sin * y) as f32,
+                (half_cos * y - half_sin * x) as f32,
+                (half_cos * z - half_sin * w) as f32,
+            ];
+            let [ax, ay, az] = sample.free_acc_world.map(f64::from);
+            sample.free_acc_world = [
+                (cos * ax + sin * ay) as f32,
+                (cos * ay - sin * ax) as f32,
+                az as f32,
+            ];
         }
         let turned = self.turned.as_ref().unwrap_or(calibration);
         (&self.frame, turned)
@@ -361,19 +387,18 @@ impl HeadingStage {
         let mut world_from_sensor = [Matrix3::identity(); N_SENSORS];
         let needed = self.estimated.mask();
         for (i, s) in frame.samples.iter().enumerate() {
-            self.omega_age[i] = self.omega_age[i].saturating_add(1);
             if needed & frame.valid_mask & (1 << i) == 0 || s.status & unusable != 0 {
                 continue;
             }
             omega[i] = Vector3::from(s.gyro_sensor.map(f64::from)) - calibration.gyro_bias[i];
-            if self.omega_age[i] <= MAX_HELD_GAP {
-                omega_dot[i] =
-                    (omega[i] - self.last_omega[i]) / (f64::from(self.omega_age[i]) * self.period_s);
+            let age = self.tick - self.omega_tick[i];
+            if self.omega_tick[i] > 0 && age <= MAX_RATE_GAP {
+                omega_dot[i] = (omega[i] - self.last_omega[i]) / (age as f64 * self.period_s);
                 world_from_sensor[i] = sample_rotation(&s.orientation_wxyz);
                 usable |= 1 << i;
             }
             self.last_omega[i] = omega[i];
-            self.omega_age[i] = 0;
+            self.omega_tick[i] = self.tick;
         }
         let cos_tilt = TILT_RAD.cos();
         self.settling = false;
@@ -406,15 +431,15 @@ impl HeadingStage {
                 *lc += (c - *lc) * self.lowpass;
             }
             e.warm = e.warm.saturating_add(1);
-            match e.warm.cmp(&WARM_UP_FRAMES) {
+            match e.warm.cmp(&WARM_UP_OBSERVATIONS) {
                 std::cmp::Ordering::Less => {
                     *mp += p;
                     *mc += c;
                     continue;
                 }
                 std::cmp::Ordering::Equal => {
-                    *mp /= f64::from(WARM_UP_FRAMES - 1);
-                    *mc /= f64::from(WARM_UP_FRAMES - 1);
+                    *mp /= f64::from(WARM_UP_OBSERVATIONS - 1);
+                    *mc /= f64::from(WARM_UP_OBSERVATIONS - 1);
                 }
                 std::cmp::Ordering::Greater => {
                     *mp += (*lp - *mp) * self.highpass;
@@ -422,13 +447,14 @@ impl HeadingStage {
                 }
             }
             let (p, c) = (*lp - *mp, *lc - *mc);
-            let dt = self.period_s;
+            let dt = OBSERVE_EVERY as f64 * self.period_s;
             let step = Sums {
                 cross: (p.x * c.y - p.y * c.x) * dt,
                 dot: (p.x * c.x + p.y * c.y) * dt,
             };
-            let energy = p.x.hypot(p.y) * c.x.hypot(c.y) * dt;
-            e.now = e.now.decayed_plus((-energy / FORGET_S2).exp(), &step);
+            let energy = ((p.x * p.x + p.y * p.y) * (c.x * c.x + c.y * c.y)).sqrt() * dt;
+            // exp(-energy / FORGET_S2) to first order: the step is a thousandth of it.
+            e.now = e.now.decayed_plus((1.0 - energy / FORGET_S2).max(0.0), &step);
             if !e.fixed {
                 e.since_calibration = e.since_calibration.decayed_plus(1.0, &step);
             }
@@ -444,6 +470,10 @@ impl HeadingStage {
             at_calibration[e.child] = at_calibration[e.parent] + e.since_calibration.angle();
         }
         self.now_rad = now;
+        self.turn_now = now.map(|a| {
+            let ((half_sin, half_cos), (sin, cos)) = ((0.5 * a).sin_cos(), a.sin_cos());
+            [half_cos, half_sin, cos, sin]
+        });
         if at_calibration != self.at_calibration_rad {
             self.at_calibration_rad = at_calibration;
             self.turn(calibration);
