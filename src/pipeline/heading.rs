@@ -196,6 +196,9 @@ pub struct HeadingStage {
     omega_tick: [u64; N_SENSORS],
     /// Frames processed.
     tick: u64,
+    /// The frame half an observation interval back, and its `tick`.
+    middle: ImuFrame,
+    middle_tick: u64,
     period_s: f64,
     lowpass: f64,
     highpass: f64,
@@ -233,6 +236,8 @@ impl HeadingStage {
             last_omega: [Vector3::zeros(); N_SENSORS],
             omega_tick: [0; N_SENSORS],
             tick: 0,
+            middle: ImuFrame::default(),
+            middle_tick: 0,
             period_s,
             lowpass: 1.0 - (-std::f64::consts::TAU * LOWPASS_HZ * interval_s).exp(),
             highpass: 1.0 - (-std::f64::consts::TAU * HIGHPASS_HZ * interval_s).exp(),
@@ -333,6 +338,10 @@ impl HeadingStage {
             self.calibrated(calibration);
         }
         self.tick += 1;
+        if self.tick % OBSERVE_EVERY == OBSERVE_EVERY / 2 {
+            self.middle = *frame;
+            self.middle_tick = self.tick;
+        }
         if self.tick % OBSERVE_EVERY == 0 {
             self.observe(frame, calibration);
         }
@@ -386,18 +395,32 @@ impl HeadingStage {
         let mut omega_dot = [Vector3::zeros(); N_SENSORS];
         let mut world_from_sensor = [Matrix3::identity(); N_SENSORS];
         let needed = self.estimated.mask();
+        // The rates differenced from the last observation to this one are the middle
+        // frame's rates of change: its samples give the rest.
+        let middle = &self.middle;
+        let middle_valid = if self.middle_tick + OBSERVE_EVERY / 2 == self.tick {
+            middle.valid_mask
+        } else {
+            0
+        };
         for (i, s) in frame.samples.iter().enumerate() {
             if needed & frame.valid_mask & (1 << i) == 0 || s.status & unusable != 0 {
                 continue;
             }
-            omega[i] = Vector3::from(s.gyro_sensor.map(f64::from)) - calibration.gyro_bias[i];
+            let now = Vector3::from(s.gyro_sensor.map(f64::from)) - calibration.gyro_bias[i];
             let age = self.tick - self.omega_tick[i];
-            if self.omega_tick[i] > 0 && age <= MAX_RATE_GAP {
-                omega_dot[i] = (omega[i] - self.last_omega[i]) / (age as f64 * self.period_s);
-                world_from_sensor[i] = sample_rotation(&s.orientation_wxyz);
+            let m = &middle.samples[i];
+            if self.omega_tick[i] > 0
+                && age <= MAX_RATE_GAP
+                && middle_valid & (1 << i) != 0
+                && m.status & unusable == 0
+            {
+                omega_dot[i] = (now - self.last_omega[i]) / (age as f64 * self.period_s);
+                omega[i] = Vector3::from(m.gyro_sensor.map(f64::from)) - calibration.gyro_bias[i];
+                world_from_sensor[i] = sample_rotation(&m.orientation_wxyz);
                 usable |= 1 << i;
             }
-            self.last_omega[i] = omega[i];
+            self.last_omega[i] = now;
             self.omega_tick[i] = self.tick;
         }
         let cos_tilt = TILT_RAD.cos();
@@ -419,7 +442,7 @@ impl HeadingStage {
             e.missing = 0;
             let at_point = |i: usize, arm: &Vector3<f64>| {
                 let (w, wd) = (omega[i], omega_dot[i]);
-                Vector3::from(frame.samples[i].free_acc_world.map(f64::from))
+                Vector3::from(middle.samples[i].free_acc_world.map(f64::from))
                     + world_from_sensor[i] * (wd.cross(arm) + w.cross(&w.cross(arm)))
             };
             let (p, c) = (at_point(e.parent, &e.parent_arm), at_point(e.child, &e.child_arm));
