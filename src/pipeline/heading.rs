@@ -7,7 +7,7 @@
 //! world before the kinematics.
 //!
 //! The method is the joint-centre constraint of inertial body tracking (Seel, Raisch &
-//! Schauer 2014, Sensors 14(4) 6891–6909, eq. 5; used for heading by Kok, Hol & Schön
+//! Schauer 2014, Sensors 14(4) 6891–6909; used for heading by Kok, Hol & Schön
 //! 2014, IFAC Proc. 47(3) 79–85, and Weygers et al. 2020, IEEE Sensors J. 20(14)
 //! 7969–7979): two segments joined at a point accelerate alike there, so the
 //! acceleration of the joint centre computed from each side's sensor,
@@ -22,8 +22,8 @@
 //! lifting, reaching. Two sensors on one segment (T3 and chest) share every point.
 //!
 //! Each side's joint-centre acceleration is band-passed ([`HIGHPASS_HZ`] to
-//! [`LOWPASS_HZ`]): the low-pass keeps the movement's band above which the
-//! differentiated gyroscope noise dominates, the high-pass takes off the
+//! [`LOWPASS_HZ`]): the low-pass keeps the movement's band, above which the
+//! differentiated gyroscope noise dominates; the high-pass takes off the
 //! accelerometers' biases, which two still sensors would otherwise align with
 //! confidence. Each joint's sums are kept twice: forgetting old motion as new motion
 //! comes ([`FORGET_S2`]; not in time, so a pause keeps what was learnt), the headings
