@@ -342,7 +342,7 @@ impl HeadingStage {
             self.middle = *frame;
             self.middle_tick = self.tick;
         }
-        if self.tick % OBSERVE_EVERY == 0 {
+        if self.tick.is_multiple_of(OBSERVE_EVERY) {
             self.observe(frame, calibration);
         }
         self.frames += 1;
