@@ -95,7 +95,7 @@ pub const HIGHPASS_HZ: f64 = 0.1;
 /// "Per-sensor headings").
 pub const SETTLED_S2: f64 = 1.0;
 /// Excitation `∫ |p| |c| dt` ((m/s²)² s) over which the current headings forget old
-/// motion (by `1/e`): at L5/S1 about two squats or eight stoops.
+/// motion (by `1/e`): at L5/S1 one or two squats, or about eight stoops.
 pub const FORGET_S2: f64 = 5.0;
 /// Tilt from the N-pose (rad, 20°) above which a segment with an unsettled heading
 /// flags the output.
