@@ -48,6 +48,14 @@ fn simulator_arguments_out_of_range_are_refused_before_anything_is_opened() {
             "speed 1e-300: must be between 0.01 and 1000",
         ),
         (&["--duration=-1"], "--duration -1: must be a positive number"),
+        (
+            &["--heading-offset-deg", "400"],
+            "heading offset 400: must be between 0 and 180",
+        ),
+        (
+            &["--heading-drift-deg-per-min", "NaN"],
+            "heading drift NaN: must be between 0 and 60",
+        ),
     ] {
         let mut all = vec!["simulate", "--count", "10"];
         all.extend_from_slice(args);
