@@ -9,6 +9,7 @@ mod expr;
 pub mod file;
 pub mod inertia;
 pub mod layout;
+pub mod mvn;
 pub mod ranges;
 pub mod sensors;
 pub mod spec;

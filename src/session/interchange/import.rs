@@ -64,6 +64,8 @@ pub enum ImportNotice<'a> {
         file: &'a str,
         sensors: &'a [&'static str],
     },
+    /// What a reader skipped, replaced or derived, as a sentence.
+    Reader { file: &'a str, message: &'a str },
 }
 
 impl std::fmt::Display for ImportNotice<'_> {
@@ -90,6 +92,7 @@ impl std::fmt::Display for ImportNotice<'_> {
                 "{file}: no samples of {}: left out of the session's sensor layout (their joints are assumed)",
                 sensors.join(", ")
             ),
+            ImportNotice::Reader { file, message } => write!(f, "{file}: {message}"),
         }
     }
 }

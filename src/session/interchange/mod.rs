@@ -23,6 +23,7 @@ pub mod map;
 pub mod orientation;
 pub mod rate;
 pub mod sequence;
+pub mod stream;
 pub mod world;
 
 use ergostream_proto::ImuFrame;
@@ -32,6 +33,7 @@ pub use export::{export, ExportConfig, ExportError, ExportReport};
 pub use import::{import, Format, ImportConfig, ImportError, ImportNotice, ImportReport};
 pub use map::parse_map;
 pub use rate::RATE_RANGE_HZ;
+pub use stream::{import_stream, FrameStream, StreamFacts};
 pub use world::World;
 
 /// A problem in an imported table, where it is.
