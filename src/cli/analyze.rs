@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use super::interchange::RecordingArgs;
 use super::run::{HeadingsArg, RootArg};
 use super::BodyArgs;
 use ergostream::pipeline::recording::FrameScreen;
@@ -15,8 +16,10 @@ use ergostream::session::{format, outputs};
 
 #[derive(Debug, Clone, Args)]
 pub struct AnalyzeArgs {
-    /// Session file (`.ergo`).
+    /// Session file (`.ergo`), or any recording `import` reads (imported on the way).
     pub file: PathBuf,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
     /// The live (causal) filter instead of the zero-phase one.
     #[arg(long, conflicts_with = "offline")]
     pub live: bool,
@@ -59,7 +62,8 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     outputs::check(&out, &inputs)?;
     let model = args.body.build()?;
     let started = Instant::now();
-    let mut reader = format::open(&args.file)?;
+    let session = args.recording.session(&args.file, 1)?;
+    let mut reader = format::open(session.path())?;
     let offline = !args.live;
     let service = match &args.config {
         Some(p) => ergostream::service::ServiceConfig::load(p)?,

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use ergostream::session::interchange::{export, import, ExportConfig, Format, ImportConfig, World};
+use ergostream::session::interchange::{
+    as_session, export, import, ExportConfig, Format, ImportConfig, ImportReport, SessionInput, World,
+};
 
 /// Table formats `import` reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -43,26 +45,76 @@ impl From<WorldArg> for World {
     }
 }
 
+/// How to read a recording that is not a session file (`import`, and `analyze` or
+/// `replay` of such a recording).
 #[derive(Debug, Clone, Args)]
-pub struct ImportArgs {
-    /// Orientation table (`.sto` or `.csv`).
-    pub file: PathBuf,
-    /// Session file to write (`.ergo`).
-    #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
-    /// Table format (default: from the file's extension).
+pub struct RecordingArgs {
+    /// Recording format (default: from the file's extension).
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
     /// World convention of the table (default: y-up for `.sto`; for CSV its `# world=`
     /// comment, else z-up).
     #[arg(long, value_enum)]
     pub world: Option<WorldArg>,
-    /// Column-name map (`column = sensor` lines) for names other than the built-in ones.
+    /// Sensor map: which of our sensors each column or sensor id of the recording is.
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
-    /// Frame rate, Hz (default: the table's stated rate, else its time column's).
+    /// Frame rate, Hz (default: the recording's stated rate, else its clock's).
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
+}
+
+impl RecordingArgs {
+    /// The import of `input` as subject `subject` into `out`.
+    pub fn import_config(
+        &self,
+        input: &std::path::Path,
+        out: PathBuf,
+        subject: u32,
+        force: bool,
+    ) -> ImportConfig {
+        ImportConfig {
+            table: input.to_path_buf(),
+            out,
+            format: self.format.map(Format::from),
+            world: self.world.map(World::from),
+            map: self.map.clone(),
+            rate_hz: self.rate,
+            subject,
+            force,
+        }
+    }
+
+    /// `input` as a session file to read: itself, or imported into a temporary one
+    /// (subject `subject`), with what the import noticed and wrote on stderr.
+    pub fn session(&self, input: &std::path::Path, subject: u32) -> Result<SessionInput> {
+        let config = self.import_config(input, PathBuf::new(), subject, false);
+        let s = as_session(config, |notice| eprintln!("{notice}"))?;
+        if let Some(r) = &s.imported {
+            eprintln!("{}: imported: {}", input.display(), summary(r));
+        }
+        Ok(s)
+    }
+}
+
+/// What an import wrote, in a line.
+fn summary(r: &ImportReport) -> String {
+    format!(
+        "{} frames at {} Hz; of {} samples, {} with angular rates derived from the \
+         orientations, {} without free acceleration (zero)",
+        r.frames, r.rate_hz, r.samples, r.derived_rates, r.no_free_acc
+    )
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ImportArgs {
+    /// Recording: an orientation table (`.sto`, `.csv`).
+    pub file: PathBuf,
+    /// Session file to write (`.ergo`).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
     #[arg(long, default_value_t = 1)]
     pub subject: u32,
     /// Replace an existing session file.
@@ -71,27 +123,11 @@ pub struct ImportArgs {
 }
 
 pub fn run_import(args: &ImportArgs) -> Result<()> {
-    let config = ImportConfig {
-        table: args.file.clone(),
-        out: args.out.clone(),
-        format: args.format.map(Format::from),
-        world: args.world.map(World::from),
-        map: args.map.clone(),
-        rate_hz: args.rate,
-        subject: args.subject,
-        force: args.force,
-    };
+    let config = args
+        .recording
+        .import_config(&args.file, args.out.clone(), args.subject, args.force);
     let r = import(&config, |notice| eprintln!("{notice}"))?;
-    eprintln!(
-        "{}: {} frames at {} Hz; of {} samples, {} with angular rates derived from the \
-         orientations, {} without free acceleration (zero)",
-        args.out.display(),
-        r.frames,
-        r.rate_hz,
-        r.samples,
-        r.derived_rates,
-        r.no_free_acc
-    );
+    eprintln!("{}: {}", args.out.display(), summary(&r));
     Ok(())
 }
 

@@ -7,13 +7,16 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use clap::Args;
 
+use super::interchange::RecordingArgs;
 use super::IpcArgs;
 use ergostream::session::replay::{Replay, ReplayConfig, MAX_PACED_GAP_S};
 
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
-    /// Session file (`.ergo`).
+    /// Session file (`.ergo`), or any recording `import` reads (imported first).
     pub file: PathBuf,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
     /// Recorded seconds per wall-clock second.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
@@ -34,8 +37,9 @@ pub struct ReplayArgs {
 const BAR: usize = 40;
 
 pub fn run(args: &ReplayArgs) -> Result<()> {
+    let session = args.recording.session(&args.file, args.subject.unwrap_or(1))?;
     let config = ReplayConfig {
-        session: args.file.clone(),
+        session: session.path().to_path_buf(),
         speed: args.speed,
         fast: args.fast,
         repeat: args.repeat,

@@ -121,6 +121,8 @@ pub enum ImportError {
     Input(#[from] ReadError),
     #[error(transparent)]
     Table(#[from] TableError),
+    #[error("{file} is a session file: --format, --world, --map and --rate are for recordings to import")]
+    OptionsForSession { file: String },
     #[error("{file}: no sample of any sensor: nothing to import")]
     NoSamples { file: String },
     /// The output is an input, exists (without `force`), or could not be written.

@@ -22,6 +22,7 @@ pub mod import;
 pub mod map;
 pub mod orientation;
 pub mod rate;
+pub mod recording;
 pub mod sequence;
 pub mod stream;
 pub mod world;
@@ -33,6 +34,7 @@ pub use export::{export, ExportConfig, ExportError, ExportReport};
 pub use import::{import, Format, ImportConfig, ImportError, ImportNotice, ImportReport};
 pub use map::parse_map;
 pub use rate::RATE_RANGE_HZ;
+pub use recording::{as_session, is_session, SessionInput};
 pub use stream::{import_stream, FrameStream, StreamFacts};
 pub use world::World;
 
