@@ -378,6 +378,9 @@ mod offline {
             };
             let (loads, _) = analyse(session.to_str().unwrap(), "original");
             let (csv_loads, _) = analyse(&p("s.csv.ergo"), "csv");
+            // A recording is analysed in one command as if imported first.
+            let (direct, _) = analyse(&p("s.csv"), "direct");
+            assert_eq!(direct, csv_loads, "{mode}: analyze s.csv");
             assert_eq!(csv_loads.len(), loads.len(), "{mode}");
             let mut moved = 0;
             for (a, b) in loads.iter().zip(&csv_loads) {
