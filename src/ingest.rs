@@ -278,7 +278,7 @@ where
                     return CallbackProgression::Stop;
                 }
             }
-            node.try_cleanup_dead_nodes();
+            crate::ipc::sweep_dead_nodes(node);
             died = sub.drain_events().publisher_died;
         }
         if died {

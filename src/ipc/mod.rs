@@ -7,6 +7,7 @@ mod node_ids;
 use std::cell::Cell;
 use std::fmt::Debug;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use ergostream_proto::Topic;
@@ -428,6 +429,27 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
 
 /// How long a 100 Hz stream may be silent before it counts as lost.
 pub const SOURCE_LOST_AFTER: Duration = Duration::from_millis(250);
+
+/// Least time between two sweeps for dead nodes in one process.
+pub const DEAD_NODE_SWEEP_PERIOD: Duration = Duration::from_secs(1);
+
+/// Removes what the nodes of dead processes left (their services' listeners then
+/// receive [`DEAD_EVENT`]), at most once per [`DEAD_NODE_SWEEP_PERIOD`] in this process
+/// however many streams ask: a sweep lists and parses every node of the host, so one
+/// per stream per missed deadline grows with streams × nodes.
+pub fn sweep_dead_nodes(node: &Node<ipc::Service>) {
+    static LAST_NS: AtomicU64 = AtomicU64::new(0);
+    let now = crate::clock::monotonic_ns();
+    let last = LAST_NS.load(Ordering::Relaxed);
+    let due = last == 0 || now.saturating_sub(last) >= DEAD_NODE_SWEEP_PERIOD.as_nanos() as u64;
+    if due
+        && LAST_NS
+            .compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed)
+            .is_ok()
+    {
+        node.try_cleanup_dead_nodes();
+    }
+}
 
 /// Sleeps on `node` until `deadline`; true when the process was asked to terminate
 /// (SIGINT/SIGTERM, when the node handles signals). Any other signal that interrupts
