@@ -6,7 +6,8 @@
 //! [`pipeline`] (stages: calibration, joint angles, filters, [`dynamics`], L5/S1 loads,
 //! monitor) → [`service`] (topics out). [`session`] records, replays, imports and
 //! analyses sessions with the same pipeline; [`evaluate`] runs simulator and pipeline
-//! against the truth; [`batch`] is inverse dynamics over CSV; [`files`] is how every
+//! against the truth; [`bridge`] brings vendor live streams (Xsens MVN) onto the
+//! services; [`batch`] is inverse dynamics over CSV; [`files`] is how every
 //! command writes its outputs and bounds its inputs. The command line is a client of
 //! this library, in the binary.
 //!
@@ -26,6 +27,7 @@
 //! The wire types of `ergostream_proto` keep their published names and layout.
 
 pub mod batch;
+pub mod bridge;
 pub mod clock;
 pub mod describe;
 pub mod dynamics;

@@ -1,6 +1,7 @@
 //! Command-line interface: argument types and the commands they run.
 
 mod analyze;
+mod bridge;
 mod demo;
 mod dynamics;
 mod evaluate;
@@ -73,6 +74,11 @@ pub enum Command {
     Send(send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
     Evaluate(evaluate::EvaluateArgs),
+    /// Vendor live streams published as IMU frames (Xsens MVN over UDP).
+    Bridge {
+        #[command(subcommand)]
+        command: bridge::BridgeCommand,
+    },
 }
 
 /// Where processes meet over iceoryx2.
@@ -186,6 +192,7 @@ pub fn run(cli: Cli) -> Result<()> {
             evaluate::run(&args)
         }
         Command::Send(args) => send::run(&args),
+        Command::Bridge { command } => bridge::run(&command),
         Command::Record(args) => record::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Inspect(args) => {
