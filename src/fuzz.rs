@@ -90,3 +90,38 @@ pub fn dynamics_csv(bytes: &[u8]) {
     let model = MODEL.get_or_init(|| Model::preset("paper").expect("the paper preset builds"));
     let _ = crate::batch::run(model, bytes, std::io::sink(), 0.0, "fuzz.csv");
 }
+
+/// A sequence of MVN stream datagrams through the bridge's parser and reassembly (no
+/// IPC). Bytes: one byte choosing the data (auto, trackers, segments), then records
+/// of [time step, ms: u8][length: u16 big-endian][datagram]. Every character's
+/// published sequence must strictly increase.
+pub fn mvn_datagram(bytes: &[u8]) {
+    use crate::bridge::mvn::{Bridge, DataChoice, Subjects};
+    let Some((&choice, mut rest)) = bytes.split_first() else {
+        return;
+    };
+    let data = [DataChoice::Auto, DataChoice::Trackers, DataChoice::Segments][usize::from(choice % 3)];
+    let mut bridge = Bridge::new(&Subjects::Offset(1), data);
+    let mut last = [None::<u64>; 256];
+    let mut check = |bridge: &mut Bridge| {
+        for r in bridge.ready() {
+            let prev = &mut last[usize::from(r.character)];
+            assert!(prev.is_none_or(|p| r.frame.sequence > p), "sequence went back");
+            *prev = Some(r.frame.sequence);
+        }
+    };
+    let mut now_ns = 1_000_000_000u64;
+    while rest.len() >= 3 {
+        let step_ms = u64::from(rest[0]);
+        let len = usize::from(u16::from_be_bytes([rest[1], rest[2]])).min(rest.len() - 3);
+        let (datagram, tail) = rest[3..].split_at(len);
+        rest = tail;
+        now_ns += step_ms * 1_000_000;
+        bridge.tick(now_ns);
+        bridge.datagram(datagram, now_ns, None);
+        check(&mut bridge);
+    }
+    bridge.finish();
+    check(&mut bridge);
+    let _ = bridge.summary();
+}
