@@ -366,6 +366,18 @@ impl Bridge {
                 "datagram {n}: character {character} restarted at sample counter {} (expected {from}); the sequence goes on",
                 h.sample_counter
             ),
+            Outcome::Duplicate if worth_logging(window.counts.duplicates) => tracing::warn!(
+                "datagram {n}: bytes 6-10 (sample counter {}, datagram {}) of character {character}: received before; dropped ({} duplicates so far)",
+                h.sample_counter,
+                h.index,
+                window.counts.duplicates
+            ),
+            Outcome::Late if worth_logging(window.counts.late) => tracing::warn!(
+                "datagram {n}: bytes 6-10 (sample counter {}, datagram {}) of character {character}: its sample was given up; dropped ({} late so far)",
+                h.sample_counter,
+                h.index,
+                window.counts.late
+            ),
             _ => {}
         }
     }
