@@ -90,3 +90,20 @@ pub fn dynamics_csv(bytes: &[u8]) {
     let model = MODEL.get_or_init(|| Model::preset("paper").expect("the paper preset builds"));
     let _ = crate::batch::run(model, bytes, std::io::sink(), 0.0, "fuzz.csv");
 }
+
+/// One Xsens MT Manager text export (a single sensor's file), read to its end.
+pub fn xsens_mt(bytes: &[u8]) {
+    crate::session::per_sensor::read_bytes(crate::session::per_sensor::Vendor::XsensMt, bytes);
+}
+
+/// One Movella DOT CSV export (a single sensor's file), read to its end.
+pub fn movella_dot(bytes: &[u8]) {
+    crate::session::per_sensor::read_bytes(crate::session::per_sensor::Vendor::MovellaDot, bytes);
+}
+
+/// An OpenSense IMU mappings file (`myIMUMappings.xml`, `--map`).
+pub fn imu_mappings_xml(bytes: &[u8]) {
+    if let Ok(text) = std::str::from_utf8(bytes) {
+        let _ = crate::session::interchange::parse_imu_mappings(text, "fuzz.xml");
+    }
+}

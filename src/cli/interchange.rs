@@ -14,6 +14,10 @@ pub enum FormatArg {
     Sto,
     /// CSV with the columns in `README.md` (Sessions: CSV import).
     Csv,
+    /// Xsens MT Manager text exports: a folder of one `.txt` file per sensor (or one).
+    XsensMt,
+    /// Movella DOT CSV exports: a folder of one `.csv` file per sensor (or one).
+    MovellaDot,
 }
 
 impl From<FormatArg> for Format {
@@ -21,6 +25,8 @@ impl From<FormatArg> for Format {
         match f {
             FormatArg::Sto => Format::Sto,
             FormatArg::Csv => Format::Csv,
+            FormatArg::XsensMt => Format::XsensMt,
+            FormatArg::MovellaDot => Format::MovellaDot,
         }
     }
 }
@@ -45,22 +51,29 @@ impl From<WorldArg> for World {
 
 #[derive(Debug, Clone, Args)]
 pub struct ImportArgs {
-    /// Orientation table (`.sto` or `.csv`).
+    /// Orientation table (`.sto` or `.csv`), or a per-sensor recording (Xsens MT
+    /// Manager `.txt`, Movella DOT `.csv`): a folder of its files, or one of them.
     pub file: PathBuf,
     /// Session file to write (`.ergo`).
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
-    /// Table format (default: from the file's extension).
+    /// Format (default: from the contents: `//` lines or a `PacketCounter<tab>` header
+    /// in `.txt` files: xsens-mt; `sep=,` or a `DeviceTag` line in `.csv` files:
+    /// movella-dot; else the extension).
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
     /// World convention of the table (default: y-up for `.sto`; for CSV its `# world=`
     /// comment, else z-up).
     #[arg(long, value_enum)]
     pub world: Option<WorldArg>,
-    /// Column-name map (`column = sensor` lines) for names other than the built-in ones.
+    /// Sensor-name map for names other than the built-in ones: `name = sensor` lines
+    /// (the sensor bare or quoted, so a TOML file works), or OpenSense's
+    /// `myIMUMappings.xml` (by its `.xml` extension or a `<` start). Names: table
+    /// columns, Xsens sensor ids, DOT device tags or file stems.
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
-    /// Frame rate, Hz (default: the table's stated rate, else its time column's).
+    /// Frame rate, Hz (default: the table's stated rate, else its time column's or
+    /// SampleTimeFine clock's).
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
     #[arg(long, default_value_t = 1)]

@@ -65,7 +65,8 @@ pub enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Write a session's sensor orientations as an OpenSim OpenSense .sto table.
     Export(interchange::ExportArgs),
-    /// Read an OpenSim OpenSense orientation .sto table into a session file.
+    /// Read an orientation table (OpenSense .sto, CSV) or a per-sensor recording (Xsens MT
+    /// Manager, Movella DOT) into a session file.
     Import(interchange::ImportArgs),
     /// What a session file holds: header, duration, gaps, dropouts, load changes.
     Inspect(inspect::InspectArgs),

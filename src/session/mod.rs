@@ -9,20 +9,24 @@
 //! - [`analyze`]: the pipeline over a session; [`outputs`] writes its tables
 //!   ([`table`]), OpenSim files ([`opensim`]) and plot ([`plot`]).
 //! - [`interchange`]: orientation tables of other systems ([`opensim`],
-//!   [`orientation_csv`]) into sessions and back.
+//!   [`orientation_csv`]) into sessions and back; per-sensor vendor files
+//!   ([`xsens_mt`], [`movella_dot`], read together by [`per_sensor`]) into sessions.
 
 pub mod analyze;
 pub mod format;
 pub mod inspect;
 pub mod interchange;
+pub mod movella_dot;
 pub mod opensim;
 pub mod orientation_csv;
 pub mod outputs;
+pub mod per_sensor;
 pub mod plot;
 pub mod reader;
 pub mod record;
 pub mod replay;
 pub mod table;
+pub mod xsens_mt;
 
 /// Names of the sensors without a single sample in `frames`.
 pub fn absent_sensors(frames: &[ergostream_proto::ImuFrame]) -> Vec<&'static str> {

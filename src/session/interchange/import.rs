@@ -4,10 +4,11 @@ use std::path::{Path, PathBuf};
 
 use ergostream_proto::{status, HandLoad, ImuFrame};
 
-use super::{derive_rates, parse_map, Imported, TableError, World, RATE_RANGE_HZ};
-use crate::files::{check_outputs, excerpt, read_config, Output, ReadError, WriteError};
+use super::{derive_rates, read_map, Imported, TableError, World, RATE_RANGE_HZ};
+use crate::files::{check_outputs, excerpt, Output, ReadError, WriteError};
 use crate::model::layout::SensorLayout;
 use crate::session::format::{Header, Record, SessionWriter};
+use crate::session::per_sensor::{self, head_of, Vendor};
 use crate::session::{absent_sensors, opensim, orientation_csv};
 
 /// Table formats `import` reads.
@@ -17,6 +18,10 @@ pub enum Format {
     Sto,
     /// CSV with the columns in `README.md` (Sessions: CSV import).
     Csv,
+    /// Xsens MT Manager text exports, one per sensor ([`crate::session::xsens_mt`]).
+    XsensMt,
+    /// Movella DOT CSV exports, one per sensor ([`crate::session::movella_dot`]).
+    MovellaDot,
 }
 
 impl Format {
@@ -28,20 +33,54 @@ impl Format {
             _ => None,
         }
     }
+
+    /// The format of a file or folder by its contents: a folder of `.txt` files that
+    /// start with `//` lines or a `PacketCounter<tab>` header is `XsensMt`; one of
+    /// `.csv` files that start with `sep=` or have a `DeviceTag` line near the top is
+    /// `MovellaDot`; a single such file likewise; any other file by [`Format::of`].
+    pub fn sniff(path: &Path) -> Option<Format> {
+        let vendors = [
+            (Vendor::XsensMt, Format::XsensMt),
+            (Vendor::MovellaDot, Format::MovellaDot),
+        ];
+        let ext_is = |p: &Path, e: &str| p.extension().is_some_and(|x| x.eq_ignore_ascii_case(e));
+        let looks = |p: &Path, v: Vendor| {
+            ext_is(p, if v == Vendor::XsensMt { "txt" } else { "csv" }) && v.looks_like(&head_of(p))
+        };
+        if path.is_dir() {
+            let mut files: Vec<_> = std::fs::read_dir(path)
+                .ok()?
+                .take(1024)
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_file())
+                .collect();
+            files.sort();
+            return vendors
+                .into_iter()
+                .find(|(v, _)| files.iter().any(|p| looks(p, *v)))
+                .map(|(_, f)| f);
+        }
+        vendors
+            .into_iter()
+            .find(|(v, _)| looks(path, *v))
+            .map(|(_, f)| f)
+            .or_else(|| Format::of(path))
+    }
 }
 
 /// What to import.
 #[derive(Debug, Clone)]
 pub struct ImportConfig {
-    /// Orientation table (`.sto` or `.csv`).
+    /// Orientation table (`.sto` or `.csv`), or a per-sensor recording: a folder of
+    /// its files or one of them.
     pub table: PathBuf,
     /// Session file to write (`.ergo`).
     pub out: PathBuf,
-    /// Default: from the table's extension.
+    /// Default: [`Format::sniff`].
     pub format: Option<Format>,
     /// Default: y-up for `.sto`; for CSV its `# world=` comment, else z-up.
     pub world: Option<World>,
-    /// Column-name map file (`column = sensor` lines).
+    /// Sensor-name map file (`name = sensor` lines, or OpenSense's IMU mappings XML).
     pub map: Option<PathBuf>,
     /// Frame rate, Hz (default: the table's stated rate, else its time column's).
     pub rate_hz: Option<f64>,
@@ -112,8 +151,14 @@ pub struct ImportReport {
 /// Why a table was not imported.
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
-    #[error("{file}: give --format (sto or csv): the extension does not say")]
+    #[error(
+        "{file}: give --format (sto, csv, xsens-mt or movella-dot): neither the name nor the contents say"
+    )]
     UnknownFormat { file: String },
+    /// A problem of a recording's files together (which sensor each is, whether they
+    /// overlap and agree).
+    #[error("{file}: {message}")]
+    Files { file: String, message: String },
     #[error("--rate: {rate_hz} Hz is outside {}-{} Hz", RATE_RANGE_HZ.start(), RATE_RANGE_HZ.end())]
     RateOutOfRange { rate_hz: f64 },
     /// The table or the map file could not be read, or is beyond its bounds.
@@ -138,30 +183,35 @@ pub fn import(
     mut notice: impl FnMut(ImportNotice<'_>),
 ) -> Result<ImportReport, ImportError> {
     let name = config.table.display().to_string();
-    let Some(format) = config.format.or_else(|| Format::of(&config.table)) else {
+    let Some(format) = config.format.or_else(|| Format::sniff(&config.table)) else {
         return Err(ImportError::UnknownFormat { file: name });
     };
     if let Some(rate_hz) = config.rate_hz.filter(|r| !RATE_RANGE_HZ.contains(r)) {
         return Err(ImportError::RateOutOfRange { rate_hz });
     }
+
     let mut inputs = vec![config.table.as_path()];
     inputs.extend(config.map.as_deref());
     check_outputs(&inputs, &[&config.out], config.force)?;
     let map = match &config.map {
-        Some(p) => parse_map(&read_config(p)?, &p.display().to_string())?,
+        Some(p) => read_map(p)?,
         None => Vec::new(),
     };
-    let table = std::fs::File::open(&config.table).map_err(|source| ReadError::Io {
-        file: name.clone(),
-        source,
-    })?;
+    let table = || {
+        std::fs::File::open(&config.table).map_err(|source| ReadError::Io {
+            file: name.clone(),
+            source,
+        })
+    };
     let (subject, rate) = (config.subject, config.rate_hz);
     let imported = match format {
         Format::Sto => {
             let world = config.world.unwrap_or(World::YUp);
-            opensim::read_orientations(table, &name, world, &map, subject, rate)?
+            opensim::read_orientations(table()?, &name, world, &map, subject, rate)?
         }
-        Format::Csv => orientation_csv::read(table, &name, config.world, &map, subject, rate)?,
+        Format::Csv => orientation_csv::read(table()?, &name, config.world, &map, subject, rate)?,
+        Format::XsensMt => return per_sensor::import(Vendor::XsensMt, config, &map, notice),
+        Format::MovellaDot => return per_sensor::import(Vendor::MovellaDot, config, &map, notice),
     };
     if imported.replaced {
         notice(ImportNotice::NotUtf8 { file: &name });

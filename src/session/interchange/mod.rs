@@ -31,7 +31,7 @@ use ergostream_proto::ImuFrame;
 pub use angular_rate::derive_rates;
 pub use export::{export, ExportConfig, ExportError, ExportReport};
 pub use import::{import, Format, ImportConfig, ImportError, ImportNotice, ImportReport};
-pub use map::parse_map;
+pub use map::{parse_imu_mappings, parse_map, read_map, SensorMap};
 pub use rate::RATE_RANGE_HZ;
 pub use stream::{import_stream, FrameStream, StreamFacts};
 pub use world::World;
