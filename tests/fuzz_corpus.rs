@@ -60,3 +60,18 @@ fn sensor_map_corpus() {
 fn dynamics_csv_corpus() {
     replay("dynamics_csv", ergostream::fuzz::dynamics_csv);
 }
+
+#[test]
+fn xsens_mt_corpus() {
+    replay("xsens_mt", ergostream::fuzz::xsens_mt);
+}
+
+#[test]
+fn movella_dot_corpus() {
+    replay("movella_dot", ergostream::fuzz::movella_dot);
+}
+
+#[test]
+fn imu_mappings_xml_corpus() {
+    replay("imu_mappings_xml", ergostream::fuzz::imu_mappings_xml);
+}
