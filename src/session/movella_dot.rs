@@ -7,7 +7,7 @@
 //!   `FirmwareVersion:`, `AppVersion:`, `StartTime:`, a copyright line, a blank
 //!   line), read in any order with lines missing; the header row, which starts with
 //!   `PacketCounter`, is required.
-//! - Columns: `PacketCounter`, `SampleTimeFine` (µs, u32, wraps at 2^32 µs ≈ 71.6
+//! - Columns: `PacketCounter` (not read: the clock aligns), `SampleTimeFine` (µs, u32, wraps at 2^32 µs ≈ 71.6
 //!   min; steps of 8333 at 120 Hz), then the outputs chosen: `Quat_W, Quat_X, Quat_Y,
 //!   Quat_Z` (sensor → global, z up) or `Euler_X, Euler_Y, Euler_Z` (degrees; X roll,
 //!   Y pitch, Z yaw, R = Rz(Z)·Ry(Y)·Rx(X)), `FreeAcc_X..Z` (m/s², global, gravity
@@ -77,7 +77,9 @@ pub(crate) fn read_preamble<R: Read>(lines: &mut LineReader<R>, file: &str) -> R
         if !t.starts_with("PacketCounter") {
             continue;
         }
-        let layout = layout(Vendor::MovellaDot, text, line, file)?;
+        let mut layout = layout(Vendor::MovellaDot, text, line, file)?;
+        // The clock aligns the files; the packet counter is not read.
+        layout.counter = None;
         if layout.clock.is_none() {
             return Err(err(
                 line,

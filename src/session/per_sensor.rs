@@ -666,6 +666,9 @@ fn parse_row(
     })
 }
 
+/// Longest recording, s (as for tables).
+const MAX_DURATION_S: f64 = 1e6;
+
 /// Rows of each file whose clock tells the rate.
 const RATE_PROBE_ROWS: usize = 1024;
 
@@ -1166,18 +1169,37 @@ impl Lockstep {
                 self.on_taken_point += 1;
                 continue;
             }
+            let since_s = self.seconds(seq);
+            if since_s > MAX_DURATION_S {
+                let column = match self.align {
+                    Align::Counter => "PacketCounter",
+                    Align::Clock { .. } => "SampleTimeFine",
+                };
+                return Err(TableError::in_file(&self.heads[k].file.file)(
+                    row.line,
+                    column,
+                    format!("{since_s:.0} s after the first sample is beyond a session's length"),
+                )
+                .into());
+            }
+            let h = &mut self.heads[k];
             h.last = Some(seq);
             h.next = Some((seq, row));
             return Ok(());
         }
     }
 
-    fn timestamp_ns(&self, seq: u64) -> u64 {
-        let s = match self.align {
+    /// Time of sequence `seq` since the first frame, s.
+    fn seconds(&self, seq: u64) -> f64 {
+        match self.align {
             Align::Counter => seq as f64 / self.facts.rate_hz,
             Align::Clock { period_ticks } => seq as f64 * period_ticks * self.vendor.tick_s(),
-        };
-        1_000_000_000 + (s * 1e9).round() as u64
+        }
+    }
+
+    /// Sensor time of sequence `seq`: 1 s + its time since the first frame, ns.
+    fn timestamp_ns(&self, seq: u64) -> u64 {
+        1_000_000_000u64.saturating_add((self.seconds(seq) * 1e9).round() as u64)
     }
 }
 
