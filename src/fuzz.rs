@@ -125,3 +125,20 @@ pub fn mvn_datagram(bytes: &[u8]) {
     check(&mut bridge);
     let _ = bridge.summary();
 }
+
+/// One Xsens MT Manager text export (a single sensor's file), read to its end.
+pub fn xsens_mt(bytes: &[u8]) {
+    crate::session::per_sensor::read_bytes(crate::session::per_sensor::Vendor::XsensMt, bytes);
+}
+
+/// One Movella DOT CSV export (a single sensor's file), read to its end.
+pub fn movella_dot(bytes: &[u8]) {
+    crate::session::per_sensor::read_bytes(crate::session::per_sensor::Vendor::MovellaDot, bytes);
+}
+
+/// An OpenSense IMU mappings file (`myIMUMappings.xml`, `--map`).
+pub fn imu_mappings_xml(bytes: &[u8]) {
+    if let Ok(text) = std::str::from_utf8(bytes) {
+        let _ = crate::session::interchange::parse_imu_mappings(text, "fuzz.xml");
+    }
+}

@@ -65,3 +65,18 @@ fn dynamics_csv_corpus() {
 fn mvn_datagram_corpus() {
     replay("mvn_datagram", ergostream::fuzz::mvn_datagram);
 }
+
+#[test]
+fn xsens_mt_corpus() {
+    replay("xsens_mt", ergostream::fuzz::xsens_mt);
+}
+
+#[test]
+fn movella_dot_corpus() {
+    replay("movella_dot", ergostream::fuzz::movella_dot);
+}
+
+#[test]
+fn imu_mappings_xml_corpus() {
+    replay("imu_mappings_xml", ergostream::fuzz::imu_mappings_xml);
+}

@@ -32,7 +32,7 @@ use ergostream_proto::ImuFrame;
 pub use angular_rate::derive_rates;
 pub use export::{export, ExportConfig, ExportError, ExportReport};
 pub use import::{import, Format, ImportConfig, ImportError, ImportNotice, ImportReport};
-pub use map::parse_map;
+pub use map::{parse_imu_mappings, parse_map, read_map, SensorMap};
 pub use rate::RATE_RANGE_HZ;
 pub use recording::{as_session, is_session, SessionInput};
 pub use stream::{import_stream, FrameStream, StreamFacts};
