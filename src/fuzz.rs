@@ -90,3 +90,12 @@ pub fn dynamics_csv(bytes: &[u8]) {
     let model = MODEL.get_or_init(|| Model::preset("paper").expect("the paper preset builds"));
     let _ = crate::batch::run(model, bytes, std::io::sink(), 0.0, "fuzz.csv");
 }
+
+/// An MVNX file (Xsens MVN's XML export), every frame pulled.
+pub fn mvnx(bytes: &[u8]) {
+    use crate::session::interchange::FrameStream;
+    if let Ok(mut reader) = crate::session::mvnx::MvnxReader::new(bytes, "fuzz.mvnx", 1, None) {
+        while let Ok(Some(_)) = reader.next_frame() {}
+        let _ = reader.notices();
+    }
+}

@@ -60,3 +60,8 @@ fn sensor_map_corpus() {
 fn dynamics_csv_corpus() {
     replay("dynamics_csv", ergostream::fuzz::dynamics_csv);
 }
+
+#[test]
+fn mvnx_corpus() {
+    replay("mvnx", ergostream::fuzz::mvnx);
+}

@@ -14,6 +14,8 @@ pub enum FormatArg {
     Sto,
     /// CSV with the columns in `README.md` (Sessions: CSV import).
     Csv,
+    /// Xsens MVN XML export (sensorOrientation, sensorFreeAcceleration), streamed.
+    Mvnx,
 }
 
 impl From<FormatArg> for Format {
@@ -21,6 +23,7 @@ impl From<FormatArg> for Format {
         match f {
             FormatArg::Sto => Format::Sto,
             FormatArg::Csv => Format::Csv,
+            FormatArg::Mvnx => Format::Mvnx,
         }
     }
 }
@@ -45,7 +48,7 @@ impl From<WorldArg> for World {
 
 #[derive(Debug, Clone, Args)]
 pub struct ImportArgs {
-    /// Orientation table (`.sto` or `.csv`).
+    /// Orientation table (`.sto` or `.csv`) or MVN export (`.mvnx`).
     pub file: PathBuf,
     /// Session file to write (`.ergo`).
     #[arg(long, value_name = "FILE")]
@@ -54,13 +57,15 @@ pub struct ImportArgs {
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
     /// World convention of the table (default: y-up for `.sto`; for CSV its `# world=`
-    /// comment, else z-up).
+    /// comment, else z-up; not for MVNX, always z-up).
     #[arg(long, value_enum)]
     pub world: Option<WorldArg>,
-    /// Column-name map (`column = sensor` lines) for names other than the built-in ones.
+    /// Column-name map (`column = sensor` lines) for names other than the built-in ones
+    /// (not for MVNX, whose sensors are MVN's labels).
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
-    /// Frame rate, Hz (default: the table's stated rate, else its time column's).
+    /// Frame rate, Hz (default: the table's stated rate, else its time column's; MVNX:
+    /// the subject's frameRate, else the frames' time).
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
     #[arg(long, default_value_t = 1)]

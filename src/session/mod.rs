@@ -15,6 +15,7 @@ pub mod analyze;
 pub mod format;
 pub mod inspect;
 pub mod interchange;
+pub mod mvnx;
 pub mod opensim;
 pub mod orientation_csv;
 pub mod outputs;

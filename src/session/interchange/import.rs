@@ -4,10 +4,13 @@ use std::path::{Path, PathBuf};
 
 use ergostream_proto::{status, HandLoad, ImuFrame};
 
-use super::{derive_rates, parse_map, Imported, TableError, World, RATE_RANGE_HZ};
+use super::{
+    derive_rates, import_stream, parse_map, FrameStream, Imported, TableError, World, RATE_RANGE_HZ,
+};
 use crate::files::{check_outputs, excerpt, read_config, Output, ReadError, WriteError};
 use crate::model::layout::SensorLayout;
 use crate::session::format::{Header, Record, SessionWriter};
+use crate::session::mvnx::{self, MvnxError};
 use crate::session::{absent_sensors, opensim, orientation_csv};
 
 /// Table formats `import` reads.
@@ -17,14 +20,17 @@ pub enum Format {
     Sto,
     /// CSV with the columns in `README.md` (Sessions: CSV import).
     Csv,
+    /// Xsens MVN's XML export, read as a stream ([`crate::session::mvnx`]).
+    Mvnx,
 }
 
 impl Format {
-    /// The format a file's extension names (`.sto`, `.csv`, any letter case).
+    /// The format a file's extension names (`.sto`, `.csv`, `.mvnx`, any letter case).
     pub fn of(path: &Path) -> Option<Format> {
         match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
             "sto" => Some(Format::Sto),
             "csv" => Some(Format::Csv),
+            "mvnx" => Some(Format::Mvnx),
             _ => None,
         }
     }
@@ -33,7 +39,7 @@ impl Format {
 /// What to import.
 #[derive(Debug, Clone)]
 pub struct ImportConfig {
-    /// Orientation table (`.sto` or `.csv`).
+    /// Orientation table (`.sto` or `.csv`) or MVN export (`.mvnx`).
     pub table: PathBuf,
     /// Session file to write (`.ergo`).
     pub out: PathBuf,
@@ -112,8 +118,15 @@ pub struct ImportReport {
 /// Why a table was not imported.
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
-    #[error("{file}: give --format (sto or csv): the extension does not say")]
+    #[error("{file}: give --format (sto, csv or mvnx): the extension does not say")]
     UnknownFormat { file: String },
+    /// An option the format has no use for.
+    #[error("{option} does not apply to {format} files: {why}")]
+    NotForFormat {
+        option: &'static str,
+        format: &'static str,
+        why: &'static str,
+    },
     #[error("--rate: {rate_hz} Hz is outside {}-{} Hz", RATE_RANGE_HZ.start(), RATE_RANGE_HZ.end())]
     RateOutOfRange { rate_hz: f64 },
     /// The table or the map file could not be read, or is beyond its bounds.
@@ -121,6 +134,8 @@ pub enum ImportError {
     Input(#[from] ReadError),
     #[error(transparent)]
     Table(#[from] TableError),
+    #[error(transparent)]
+    Mvnx(#[from] MvnxError),
     #[error("{file}: no sample of any sensor: nothing to import")]
     NoSamples { file: String },
     /// The output is an input, exists (without `force`), or could not be written.
@@ -144,6 +159,9 @@ pub fn import(
     if let Some(rate_hz) = config.rate_hz.filter(|r| !RATE_RANGE_HZ.contains(r)) {
         return Err(ImportError::RateOutOfRange { rate_hz });
     }
+    if format == Format::Mvnx {
+        return import_mvnx(config, &name, notice);
+    }
     let mut inputs = vec![config.table.as_path()];
     inputs.extend(config.map.as_deref());
     check_outputs(&inputs, &[&config.out], config.force)?;
@@ -157,6 +175,7 @@ pub fn import(
     })?;
     let (subject, rate) = (config.subject, config.rate_hz);
     let imported = match format {
+        Format::Mvnx => return import_mvnx(config, &name, notice),
         Format::Sto => {
             let world = config.world.unwrap_or(World::YUp);
             opensim::read_orientations(table, &name, world, &map, subject, rate)?
@@ -201,6 +220,43 @@ pub fn import(
     let header = Header::new(subject, "paper", &format!("import {name}"), rate_hz).with_layout(worn);
     write_session(&config.out, &header, &frames, &hand_loads)?;
     Ok(report(&frames, rate_hz))
+}
+
+/// An MVNX file streamed into a session ([`import_stream`]). `--world` and `--map` are
+/// refused: MVNX orientations are in MVN's z-up global frame, and its sensors are
+/// named by MVN's labels.
+fn import_mvnx(
+    config: &ImportConfig,
+    name: &str,
+    notice: impl FnMut(ImportNotice<'_>),
+) -> Result<ImportReport, ImportError> {
+    let not_for = |option, why| ImportError::NotForFormat {
+        option,
+        format: "MVNX",
+        why,
+    };
+    if config.world.is_some() {
+        return Err(not_for(
+            "--world",
+            "its orientations are in MVN's global frame, z up",
+        ));
+    }
+    if config.map.is_some() {
+        return Err(not_for("--map", "its sensors are named by MVN's 17 labels"));
+    }
+    check_outputs(&[&config.table], &[&config.out], config.force)?;
+    let open = || -> Result<Box<dyn FrameStream>, ImportError> {
+        let r = mvnx::open(&config.table, name, config.subject, config.rate_hz)?;
+        Ok(Box::new(r))
+    };
+    import_stream(
+        open,
+        &config.out,
+        name,
+        config.subject,
+        &format!("import {name}"),
+        notice,
+    )
 }
 
 /// Writes `frames` with each hand-load change (sensor time ns, kg) before the first
