@@ -819,9 +819,63 @@ fn two_gigabyte_files_are_refused_in_bounded_memory() {
         assert!(max_rss < 100 << 20, "{name}: max RSS {max_rss} bytes");
         assert!(!out.exists());
         println!(
-            "2 GB file, NULs {name}: refused at byte {offset}, max RSS {:.1} MB",
-            max_rss as f64 / 1e6
+            "2 GB file, NULs {name}: max RSS {:.1} MB; {}",
+            max_rss as f64 / 1e6,
+            err.trim_end()
         );
         std::fs::remove_file(&file).unwrap();
     }
+}
+
+/// An hour at 60 Hz (216 000 frames, about 0.5 GB of MVNX) imports in the memory of a
+/// short file: the figure in the README (`cargo test --test mvnx hour -- --ignored
+/// --nocapture`).
+#[test]
+#[ignore = "writes and reads half a gigabyte"]
+fn an_hour_long_file_streams_in_bounded_memory() {
+    let prefix = Prefix::new("mvnx_hour");
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = common::rng(11);
+    // 64 frames' sensor data, cycled.
+    let data: Vec<Vec<([f32; 4], [f32; 3])>> = (0..64)
+        .map(|_| {
+            mvn::SENSORS
+                .iter()
+                .map(|_| {
+                    (
+                        random_quaternion(&mut rng),
+                        [(); 3].map(|_| rng.gen_range(-5.0f32..5.0)),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let n = 216_000;
+    let file = dir.path().join("hour.mvnx");
+    let frames = (0..n).map(|k| Frame {
+        index: k as i64,
+        time_ms: (k * 1000 / 60) as f64,
+        sensors: data[k % 64].clone(),
+    });
+    write_mvnx(&file, &mvn::SENSORS, Some("60"), frames);
+    let size = std::fs::metadata(&file).unwrap().len();
+    let out = dir.path().join("hour.ergo");
+    let stderr = dir.path().join("stderr.txt");
+    let started = std::time::Instant::now();
+    let (code, max_rss) = run_measured(
+        &["import", file.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        &prefix,
+        &stderr,
+    );
+    let wall = started.elapsed();
+    let err = std::fs::read_to_string(&stderr).unwrap();
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains(&format!("{n} frames at 60 Hz")), "{err}");
+    assert!(max_rss < 100 << 20, "max RSS {max_rss} bytes");
+    println!(
+        "{n} frames, {:.0} MB of MVNX: imported in {:.1} s, max RSS {:.1} MB",
+        size as f64 / 1e6,
+        wall.as_secs_f64(),
+        max_rss as f64 / 1e6
+    );
 }
