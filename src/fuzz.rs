@@ -142,3 +142,12 @@ pub fn imu_mappings_xml(bytes: &[u8]) {
         let _ = crate::session::interchange::parse_imu_mappings(text, "fuzz.xml");
     }
 }
+
+/// An MVNX file (Xsens MVN's XML export), every frame pulled.
+pub fn mvnx(bytes: &[u8]) {
+    use crate::session::interchange::FrameStream;
+    if let Ok(mut reader) = crate::session::mvnx::MvnxReader::new(bytes, "fuzz.mvnx", 1, None) {
+        while let Ok(Some(_)) = reader.next_frame() {}
+        let _ = reader.notices();
+    }
+}

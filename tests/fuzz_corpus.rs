@@ -80,3 +80,8 @@ fn movella_dot_corpus() {
 fn imu_mappings_xml_corpus() {
     replay("imu_mappings_xml", ergostream::fuzz::imu_mappings_xml);
 }
+
+#[test]
+fn mvnx_corpus() {
+    replay("mvnx", ergostream::fuzz::mvnx);
+}

@@ -20,6 +20,8 @@ pub enum FormatArg {
     XsensMt,
     /// Movella DOT CSV exports: a folder of one `.csv` file per sensor (or one).
     MovellaDot,
+    /// Xsens MVN XML export (sensorOrientation, sensorFreeAcceleration), streamed.
+    Mvnx,
 }
 
 impl From<FormatArg> for Format {
@@ -29,6 +31,7 @@ impl From<FormatArg> for Format {
             FormatArg::Csv => Format::Csv,
             FormatArg::XsensMt => Format::XsensMt,
             FormatArg::MovellaDot => Format::MovellaDot,
+            FormatArg::Mvnx => Format::Mvnx,
         }
     }
 }
@@ -57,21 +60,22 @@ impl From<WorldArg> for World {
 pub struct RecordingArgs {
     /// Format (default: from the contents: `//` lines or a `PacketCounter<tab>` header
     /// in `.txt` files: xsens-mt; `sep=,` or a `DeviceTag` line in `.csv` files:
-    /// movella-dot; else the extension).
+    /// movella-dot; else the extension: `.sto`, `.csv`, `.mvnx`).
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
     /// World convention of the table (default: y-up for `.sto`; for CSV its `# world=`
-    /// comment, else z-up).
+    /// comment, else z-up; not for MVNX, always z-up).
     #[arg(long, value_enum)]
     pub world: Option<WorldArg>,
     /// Sensor-name map for names other than the built-in ones: `name = sensor` lines
     /// (the sensor bare or quoted, so a TOML file works), or OpenSense's
     /// `myIMUMappings.xml` (by its `.xml` extension or a `<` start). Names: table
-    /// columns, Xsens sensor ids, DOT device tags or file stems.
+    /// columns, Xsens sensor ids, DOT device tags or file stems (not for MVNX, whose
+    /// sensors are MVN's labels).
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
     /// Frame rate, Hz (default: the table's stated rate, else its time column's or
-    /// SampleTimeFine clock's).
+    /// SampleTimeFine clock's; MVNX: the subject's frameRate, else the frames' time).
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
 }
@@ -120,8 +124,9 @@ fn summary(r: &ImportReport) -> String {
 
 #[derive(Debug, Clone, Args)]
 pub struct ImportArgs {
-    /// Orientation table (`.sto` or `.csv`), or a per-sensor recording (Xsens MT
-    /// Manager `.txt`, Movella DOT `.csv`): a folder of its files, or one of them.
+    /// Orientation table (`.sto` or `.csv`), Xsens MVN export (`.mvnx`), or a
+    /// per-sensor recording (Xsens MT Manager `.txt`, Movella DOT `.csv`): a folder of
+    /// its files, or one of them.
     pub file: PathBuf,
     /// Session file to write (`.ergo`).
     #[arg(long, value_name = "FILE")]

@@ -66,8 +66,9 @@ pub enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Write a session's sensor orientations as an OpenSim OpenSense .sto table.
     Export(interchange::ExportArgs),
-    /// Read an orientation table (OpenSense .sto, CSV) or a per-sensor recording (Xsens MT
-    /// Manager, Movella DOT) into a session file.
+    /// Read a recording into a session file: an orientation table (OpenSense .sto,
+    /// CSV), an Xsens MVNX export, or a per-sensor recording (Xsens MT Manager, Movella
+    /// DOT).
     Import(interchange::ImportArgs),
     /// What a session file holds: header, duration, gaps, dropouts, load changes.
     Inspect(inspect::InspectArgs),

@@ -17,6 +17,7 @@ pub mod format;
 pub mod inspect;
 pub mod interchange;
 pub mod movella_dot;
+pub mod mvnx;
 pub mod opensim;
 pub mod orientation_csv;
 pub mod outputs;
