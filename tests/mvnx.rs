@@ -515,6 +515,8 @@ fn malformed_files_are_refused_with_offset_and_field() {
     };
     let frame5 = good.find("<frame time=\"50\"").unwrap();
     let truncated_at = frame5 + good[frame5..].find("<position>").unwrap() + 15;
+    let frame0 = good.find("<frame time=\"0\"").unwrap();
+    let first_frame_cut = frame0 + good[frame0..].find("<position>").unwrap() + 15;
     let sensor_list: String = mvn::SENSORS
         .iter()
         .map(|l| format!("<sensor label=\"{l}\"/>\n"))
@@ -539,8 +541,8 @@ fn malformed_files_are_refused_with_offset_and_field() {
         ),
         ("an empty file", Vec::new(), "no root element"),
         (
-            "truncated inside a frame",
-            good.as_bytes()[..truncated_at].to_vec(),
+            "truncated inside the first frame",
+            good.as_bytes()[..first_frame_cut].to_vec(),
             "the file ends inside `frame`: truncated",
         ),
         (
@@ -592,11 +594,6 @@ fn malformed_files_are_refused_with_offset_and_field() {
             "frames outside subject",
             replace("<subject ", "<frames/>\n<subject ").into_bytes(),
             "frames: outside `subject`",
-        ),
-        (
-            "unknown sensor label",
-            replace("<sensor label=\"Head\"/>", "<sensor label=\"Prop1\"/>").into_bytes(),
-            "sensor label: `Prop1` is not one of MVN's sensor labels",
         ),
         (
             "a sensor listed twice",
@@ -743,6 +740,27 @@ fn malformed_files_are_refused_with_offset_and_field() {
     let (ok, _, err) = ergostream(&prefix, &["import", f, "--out", o]);
     assert!(ok, "the rate from the times: {err}");
     assert!(err.contains("20 frames at 100 Hz"), "{err}");
+    // A file cut short (a recording not closed) keeps its complete frames.
+    std::fs::write(&file, &good.as_bytes()[..truncated_at]).unwrap();
+    let (ok, _, err) = ergostream(&prefix, &["import", f, "--out", o, "--force"]);
+    assert!(
+        ok && err.contains("cut short at byte") && err.contains("the 5 complete frames before it imported"),
+        "{err}"
+    );
+    assert_eq!(ergostream::session::reader::read(&out).unwrap().frames.len(), 5);
+    // A label MVN does not use (a prop) is ignored, and its sensor with it.
+    std::fs::write(
+        &file,
+        replace("<sensor label=\"Head\"/>", "<sensor label=\"Prop1\"/>"),
+    )
+    .unwrap();
+    let (ok, _, err) = ergostream(&prefix, &["import", f, "--out", o, "--force"]);
+    assert!(
+        ok && err.contains("sensors Prop1 are none of MVN's 17 body sensors"),
+        "{err}"
+    );
+    let s = ergostream::session::reader::read(&out).unwrap();
+    assert!(!s.header.sensor_layout.iter().any(|n| n == "head"));
     // A sample of four NaN is a counted skip, not an error.
     std::fs::write(
         &file,
@@ -773,7 +791,7 @@ fn malformed_files_are_refused_with_offset_and_field() {
     assert!(err.contains("20 samples with a NaN quaternion"), "{err}");
     let s = ergostream::session::reader::read(&out).unwrap();
     assert_eq!(s.header.sensor_layout.len(), 14);
-    println!("{n_cases} malformed files refused, 2 refused options, 2 counted skips");
+    println!("{n_cases} malformed files refused, 2 refused options, 4 accepted with a notice");
 }
 
 /// 2 GB files: a valid head followed by a hole of NUL bytes (sparse), between frames

@@ -195,6 +195,12 @@ pub struct MvnxReader<R: Read> {
     frames_without_free_acc: usize,
     /// The frame the last [`Step::Frame`] completed, and its `time` (ms).
     ready: Option<(ImuFrame, f64)>,
+    /// Normal frames completed so far.
+    frames_read: usize,
+    /// Where and how the file ended early, once it did after complete frames.
+    cut: Option<String>,
+    /// Labels MVN does not use (props), ignored.
+    unknown_labels: Vec<String>,
     done: bool,
 }
 
@@ -252,6 +258,9 @@ impl<R: Read> MvnxReader<R> {
             missing_samples: 0,
             frames_without_free_acc: 0,
             ready: None,
+            frames_read: 0,
+            cut: None,
+            unknown_labels: Vec::new(),
             done: false,
         };
         let mut times = Vec::new();
@@ -385,6 +394,10 @@ impl<R: Read> MvnxReader<R> {
         let mut buf = std::mem::take(&mut self.buf);
         let event = self.xml.read_event_into(&mut buf);
         let step = match event {
+            // Every syntax error quick-xml reports is the input ending inside markup.
+            Err(quick_xml::Error::Syntax(e)) if !self.xml.get_ref().overrun => {
+                self.cut_short(&format!("the file ends inside a tag ({e})"))
+            }
             Err(e) => Err(self.xml_error(e)),
             Ok(Event::Start(e)) => self.start(&e, false),
             Ok(Event::Empty(e)) => self.start(&e, true),
@@ -514,13 +527,8 @@ impl<R: Read> MvnxReader<R> {
             let message = format!("more than {MAX_SENSORS} sensors listed (MVN has 17)");
             return Err(self.err_here(None, "sensors", message).into());
         }
-        if !mvn::SENSORS.contains(&label.as_str()) {
-            let message = format!(
-                "`{}` is not one of MVN's sensor labels ({})",
-                excerpt(&label),
-                mvn::SENSORS.join(", ")
-            );
-            return Err(self.err_here(None, "sensor label", message).into());
+        if !mvn::SENSORS.contains(&label.as_str()) && !self.unknown_labels.contains(&label) {
+            self.unknown_labels.push(excerpt(&label).into_owned());
         }
         if self.slots.iter().any(|s| s.label == label) {
             let message = format!("`{label}` is listed twice");
@@ -663,6 +671,23 @@ impl<R: Read> MvnxReader<R> {
         }
     }
 
+    /// The input ended early (`how`): after complete frames the stream ends there, the
+    /// unfinished frame dropped (a recording that was not closed); before any, an error.
+    fn cut_short(&mut self, how: &str) -> Result<Step, ImportError> {
+        if self.frames_read == 0 {
+            return Err(self.err_here(None, "XML", format!("{how}: truncated")).into());
+        }
+        self.cut = Some(format!(
+            "cut short at byte {} (line {}): {how}; the {} complete frames before it imported, \
+             the unfinished one dropped",
+            self.at.offset, self.at.line, self.frames_read
+        ));
+        self.stack.clear();
+        self.current = None;
+        self.done = true;
+        Ok(Step::End)
+    }
+
     fn eof(&mut self) -> Result<Step, ImportError> {
         if !self.stack.is_empty() {
             // The innermost element the reader follows.
@@ -678,8 +703,7 @@ impl<R: Read> MvnxReader<R> {
                 Element::FreeAcc => "sensorFreeAcceleration",
                 Element::Other => "an element",
             };
-            let message = format!("the file ends inside `{name}`: truncated");
-            return Err(self.err_here(None, "XML", message).into());
+            return self.cut_short(&format!("the file ends inside `{name}`"));
         }
         if !self.root_seen {
             return Err(self
@@ -836,6 +860,7 @@ impl<R: Read> MvnxReader<R> {
         if f.valid_mask == 0 {
             return Ok(Step::More);
         }
+        self.frames_read += 1;
         self.ready = Some((f, c.time_ms));
         Ok(Step::Frame)
     }
@@ -892,7 +917,7 @@ impl<R: Read> FrameStream for MvnxReader<R> {
         let shoulders: Vec<&str> = self
             .slots
             .iter()
-            .filter(|s| s.site.is_none())
+            .filter(|s| s.site.is_none() && mvn::SENSORS.contains(&s.label.as_str()))
             .map(|s| s.label.as_str())
             .collect();
         if !shoulders.is_empty() {
@@ -904,6 +929,15 @@ impl<R: Read> FrameStream for MvnxReader<R> {
         }
         if self.slots.iter().any(|s| s.site == Some(SensorSite::Chest)) {
             out.push("T8 (sternum) is our chest sensor; MVN has no T3 sensor, and the chest measures the same trunk segment".into());
+        }
+        if !self.unknown_labels.is_empty() {
+            out.push(format!(
+                "sensors {} are none of MVN's 17 body sensors (props?): read, checked and ignored",
+                self.unknown_labels.join(", ")
+            ));
+        }
+        if let Some(cut) = &self.cut {
+            out.push(cut.clone());
         }
         if self.missing_samples > 0 {
             out.push(format!(
