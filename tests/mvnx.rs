@@ -388,6 +388,12 @@ fn a_simulated_suit_through_mvnx_analyses_like_the_simulator() {
                 table(&dir.path().join(out).join("loads.csv"))
             };
             let mvnx = analyse("suit.ergo", "mvnx_out");
+            // The MVNX file analysed in one command, imported on the way.
+            assert_eq!(
+                analyse("suit.mvnx", "direct_out"),
+                mvnx,
+                "{task} {mode}: analyze suit.mvnx"
+            );
             let no_rates = analyse("no_rates.ergo", "no_rates_out");
             let motion = analyse("motion.ergo", "motion_out");
             let measured = if mode == "--live" { (1.0, 20.0) } else { (0.1, 2.0) };

@@ -727,6 +727,19 @@ fn a_full_suit_of_mt_files_analyses_like_the_simulation() {
         let (ok, _, err) = ergostream(&["analyze", s(&p(session)), "--no-plot", "--out", s(&p(out))]);
         assert!(ok, "{err}");
     }
+    // The folder analysed in one command, imported on the way (the format from the
+    // contents).
+    let (ok, _, err) = ergostream(&[
+        "analyze",
+        s(&rec),
+        "--map",
+        s(&p("map.toml")),
+        "--no-plot",
+        "--out",
+        s(&p("a_direct")),
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(table(&p("a_direct")), table(&p("a_suit")), "analyze DIR");
     let (names, want) = table(&p("a_motion"));
     let (names_got, got) = table(&p("a_suit"));
     assert_eq!(names, names_got);
