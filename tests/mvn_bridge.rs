@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::procs::{ergostream, sigterm, spawn_collecting, wait_exit, wait_for, Lines, Prefix, Proc};
+use common::procs::{sigterm, start_bridge, wait_exit, wait_for, Lines, Prefix, Proc};
 use ergostream::bridge::mvn::{Bridge, DataChoice, Subjects};
 use ergostream::ipc::{IpcSettings, StreamSubscriber};
 use ergostream::model::mvn::site_of_segment;
@@ -397,24 +397,6 @@ impl Receiver {
         self.stop.store(true, Ordering::Relaxed);
         self.thread.join().unwrap()
     }
-}
-
-/// Starts the bridge on a free loopback port; returns it, its output and the port.
-fn start_bridge(prefix: &Prefix, args: &[&str]) -> (Proc, Lines, Lines, SocketAddr) {
-    let mut all = vec!["bridge", "mvn", "--listen", "127.0.0.1:0"];
-    all.extend_from_slice(args);
-    let (p, out, err) = spawn_collecting(&mut ergostream(prefix, &all));
-    let mut addr = None;
-    wait_for("the bridge to listen", Duration::from_secs(20), || {
-        addr = err.lock().unwrap().iter().find_map(|l| {
-            l.split("listening on udp ")
-                .nth(1)
-                .and_then(|a| a.split_whitespace().next())
-                .and_then(|a| a.parse().ok())
-        });
-        addr.is_some()
-    });
-    (p, out, err, addr.unwrap())
 }
 
 /// Stops the bridge with SIGTERM and returns its JSON summary.

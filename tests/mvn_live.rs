@@ -4,14 +4,13 @@
 
 mod common;
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::UdpSocket;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use common::procs::{ergostream, sigterm, spawn_collecting, start_service, wait_exit, wait_for, Prefix};
+use common::procs::{ergostream, sigterm, start_bridge, start_service, wait_exit, Prefix};
 use ergostream::ipc::{IpcSettings, StreamSubscriber};
 use ergostream::model::mvn::{label_of, SEGMENTS};
-use ergostream::session::format::{Record, SessionWriter};
 use ergostream_proto::{ImuFrame, LoadFrame, SensorSite, Topic};
 
 /// One sample as an MVN type-23 datagram (header of the MVN real-time network
@@ -82,14 +81,7 @@ fn a_suit_on_the_mvn_stream_reaches_the_service_and_gives_its_loads() {
     // The reference: the same frames without the hand-load records (the stream has
     // none), analysed with the live pipeline.
     let bare = dir.path().join("bare.ergo");
-    {
-        let mut out = std::fs::File::create(&bare).unwrap();
-        let mut w = SessionWriter::new(&mut out, &session.header).unwrap();
-        for f in &session.frames {
-            w.write(&Record::Imu(Box::new(*f))).unwrap();
-        }
-        w.flush().unwrap();
-    }
+    common::write_motion_only(&session, &bare);
     let analysis = dir.path().join("analysis");
     let status = ergostream(
         &prefix,
@@ -108,20 +100,7 @@ fn a_suit_on_the_mvn_stream_reaches_the_service_and_gives_its_loads() {
     let expected = extension_by_sequence(&analysis);
 
     let (mut service, service_log) = start_service(&prefix, 1);
-    let (mut bridge, _out, bridge_log) = spawn_collecting(&mut ergostream(
-        &prefix,
-        &["bridge", "mvn", "--listen", "127.0.0.1:0", "--subject", "1"],
-    ));
-    let mut addr: Option<SocketAddr> = None;
-    wait_for("the bridge to listen", Duration::from_secs(20), || {
-        addr = bridge_log.lock().unwrap().iter().find_map(|l| {
-            l.split("listening on udp ")
-                .nth(1)
-                .and_then(|a| a.split_whitespace().next())
-                .and_then(|a| a.parse().ok())
-        });
-        addr.is_some()
-    });
+    let (mut bridge, _out, _log, addr) = start_bridge(&prefix, &["--subject", "1"]);
     let settings = IpcSettings::new(None, Some(&prefix.0)).unwrap();
     let node = settings.node("mvn-live-test").unwrap();
     let loads = StreamSubscriber::<LoadFrame>::new(&node, Topic::Loads, 1).unwrap();
@@ -134,7 +113,7 @@ fn a_suit_on_the_mvn_stream_reaches_the_service_and_gives_its_loads() {
             (start + Duration::from_millis(10 * k as u64)).saturating_duration_since(Instant::now()),
         );
         if let Some(d) = datagram(f, 1000 + k as u32, 10 * k as u32) {
-            socket.send_to(&d, addr.unwrap()).unwrap();
+            socket.send_to(&d, addr).unwrap();
         }
         while let Some(l) = loads.receive().unwrap() {
             received.push(l);

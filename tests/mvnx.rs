@@ -343,15 +343,7 @@ fn a_simulated_suit_through_mvnx_analyses_like_the_simulator() {
         let sim = ergostream::session::reader::read(Path::new(&sim_file)).unwrap();
         assert!(!sim.hand_loads.is_empty());
         // The same frames without the hand-load records.
-        {
-            use ergostream::session::format::{Record, SessionWriter};
-            let mut out = std::io::BufWriter::new(std::fs::File::create(p("motion.ergo")).unwrap());
-            let mut w = SessionWriter::new(&mut out, &sim.header).unwrap();
-            for f in &sim.frames {
-                w.write(&Record::Imu(Box::new(*f))).unwrap();
-            }
-            w.flush().unwrap();
-        }
+        common::write_motion_only(&sim, Path::new(&p("motion.ergo")));
         session_as_mvnx(&sim.frames, Path::new(&p("suit.mvnx")));
         let (_, err) = run(&["import", &p("suit.mvnx"), "--out", &p("suit.ergo"), "--force"]);
         assert!(err.contains("1200 frames at 100 Hz"), "{err}");

@@ -9,7 +9,6 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use ergostream::session::format::{Record, SessionWriter};
 use ergostream::session::reader;
 use ergostream_proto::{status, ImuFrame, SensorSite};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
@@ -646,14 +645,7 @@ fn a_full_suit_of_mt_files_analyses_like_the_simulation() {
     assert!(ok, "{err}");
     // The motion alone (MT files carry no hand loads): the IMU frames of the session.
     let session = reader::read(&p("sim.ergo")).unwrap();
-    {
-        let mut out = std::io::BufWriter::new(std::fs::File::create(p("motion.ergo")).unwrap());
-        let mut w = SessionWriter::new(&mut out, &session.header).unwrap();
-        for f in &session.frames {
-            w.write(&Record::Imu(Box::new(*f))).unwrap();
-        }
-        w.flush().unwrap();
-    }
+    common::write_motion_only(&session, &p("motion.ergo"));
     let rec = p("suit");
     std::fs::create_dir(&rec).unwrap();
     let t0 = session.frames[0].timestamp_ns;

@@ -90,3 +90,15 @@ pub fn world_bodies(model: &Model, data: &Data, state: &State) -> Vec<WorldBody>
     }
     out
 }
+
+/// Writes `session`'s IMU frames alone (no hand loads, truth or annotations) to `path`:
+/// the motion as a recording of a suit gives it.
+pub fn write_motion_only(session: &ergostream::session::reader::Session, path: &std::path::Path) {
+    use ergostream::session::format::{Record, SessionWriter};
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = SessionWriter::new(&mut out, &session.header).unwrap();
+    for f in &session.frames {
+        w.write(&Record::Imu(Box::new(*f))).unwrap();
+    }
+    w.flush().unwrap();
+}

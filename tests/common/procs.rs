@@ -1,6 +1,7 @@
 //! Child processes and iceoryx2 prefixes for multi-process tests.
 
 use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
 use std::process::{Child, Command};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -136,4 +137,22 @@ pub fn start_service(prefix: &Prefix, subject: u32) -> (Proc, Lines) {
             .any(|l| l.contains("waiting for a still N-pose"))
     });
     (run, log)
+}
+
+/// Starts the bridge on a free loopback port; returns it, its output and the port.
+pub fn start_bridge(prefix: &Prefix, args: &[&str]) -> (Proc, Lines, Lines, SocketAddr) {
+    let mut all = vec!["bridge", "mvn", "--listen", "127.0.0.1:0"];
+    all.extend_from_slice(args);
+    let (p, out, err) = spawn_collecting(&mut ergostream(prefix, &all));
+    let mut addr = None;
+    wait_for("the bridge to listen", Duration::from_secs(20), || {
+        addr = err.lock().unwrap().iter().find_map(|l| {
+            l.split("listening on udp ")
+                .nth(1)
+                .and_then(|a| a.split_whitespace().next())
+                .and_then(|a| a.parse().ok())
+        });
+        addr.is_some()
+    });
+    (p, out, err, addr.unwrap())
 }
