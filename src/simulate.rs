@@ -344,52 +344,10 @@ pub struct Pacing {
 pub enum PublishError {
     #[error("speed {}: must be between 0.01 and 1000 (simulated seconds per second)", Shown(*.0))]
     Speed(f64),
-    #[error(
-        "{subjects} subjects need about {needed} open files ({FILES_PER_SUBJECT} each: three \
-         publish-subscribe and three event services), more than this process may open ({limit}): \
-         raise the limit (`ulimit -n`, systemd `LimitNOFILE=`) or run several simulators"
-    )]
-    OpenFiles {
-        subjects: usize,
-        needed: u64,
-        limit: u64,
-    },
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error(transparent)]
     Dynamics(#[from] RneaError),
-}
-
-/// Open files one subject's publishers hold (iceoryx2 0.10: 2 109 for 100 subjects,
-/// measured in `/proc/<pid>/fd`), and those the process needs besides.
-pub const FILES_PER_SUBJECT: u64 = 21;
-const FILES_BESIDES: u64 = 128;
-
-/// Raises the open-file limit to its hard limit if `subjects` need more than the soft
-/// one; refuses when even the hard limit is too low.
-fn reserve_open_files(subjects: usize) -> Result<(), PublishError> {
-    let needed = subjects as u64 * FILES_PER_SUBJECT + FILES_BESIDES;
-    let mut limit = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit/setrlimit with a valid rlimit for this process.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) != 0 || limit.rlim_cur >= needed {
-            return Ok(());
-        }
-        if limit.rlim_max >= needed {
-            limit.rlim_cur = needed;
-            if libc::setrlimit(libc::RLIMIT_NOFILE, &limit) == 0 {
-                return Ok(());
-            }
-        }
-    }
-    Err(PublishError::OpenFiles {
-        subjects,
-        needed,
-        limit: limit.rlim_max,
-    })
 }
 
 /// What publishing did.
@@ -416,7 +374,7 @@ pub fn publish(
     if !PACING_SPEED_RANGE.contains(&pacing.speed) {
         return Err(PublishError::Speed(pacing.speed));
     }
-    reserve_open_files(session.workers.len())?;
+    crate::ipc::reserve_open_files(session.workers.len())?;
     let mut publishers = Vec::new();
     for w in &session.workers {
         // A termination request while the services open ends the run before it starts.

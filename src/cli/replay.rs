@@ -29,6 +29,10 @@ pub struct ReplayArgs {
     /// Publish as this subject (default: the recorded one).
     #[arg(long)]
     pub subject: Option<u32>,
+    /// A load generator: publish the session as this many subjects (from --subject on),
+    /// each starting at another point of it; IMU frames only.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub fan_out: u32,
     #[command(flatten)]
     pub ipc: IpcArgs,
 }
@@ -44,16 +48,20 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         fast: args.fast,
         repeat: args.repeat,
         subject: args.subject,
+        fan_out: args.fan_out,
     };
     let replay = Replay::open(config, &args.ipc.settings()?)?;
     if let Some((records, damage)) = replay.damage() {
         tracing::warn!("{damage}; replaying the {records} records before it");
     }
+    let subjects = match args.fan_out {
+        1 => format!("subject {}", replay.subject()),
+        n => format!("as subjects {}-{}", replay.subject(), replay.subject() + (n - 1)),
+    };
     eprintln!(
-        "replaying {} ({} frames, subject {}) {}",
+        "replaying {} ({} frames, {subjects}) {}",
         args.file.display(),
         replay.frames(),
-        replay.subject(),
         if args.fast {
             "as fast as possible".to_string()
         } else {
@@ -62,6 +70,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     );
     let terminal = std::io::stdout().is_terminal();
     let mut last_shown = Instant::now();
+    let cpu_before = ergostream::clock::process_cpu_s();
     let report = replay.run(None, |done| {
         if terminal && last_shown.elapsed() > Duration::from_millis(250) {
             last_shown = Instant::now();
@@ -78,9 +87,11 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     if terminal {
         println!();
     }
+    let cpu_s = ergostream::clock::process_cpu_s() - cpu_before;
     eprintln!(
-        "replayed {} frames{}",
+        "replayed {} frames ({:.2} µs of CPU per subject-frame){}",
         report.frames,
+        cpu_s * 1e6 / report.frames.max(1) as f64,
         match report.shortened_gaps {
             0 => String::new(),
             n => format!("; {n} pauses longer than {MAX_PACED_GAP_S} s replayed as one frame period"),

@@ -76,6 +76,16 @@ pub enum IpcError {
         #[source]
         source: SemanticStringError,
     },
+    #[error(
+        "{subjects} subjects need about {needed} open files ({FILES_PER_SUBJECT} each: three \
+         publish-subscribe and three event services), more than this process may open ({limit}): \
+         raise the limit (`ulimit -n`, systemd `LimitNOFILE=`) or run several publishers"
+    )]
+    OpenFiles {
+        subjects: usize,
+        needed: u64,
+        limit: u64,
+    },
     #[error("creating the iceoryx2 node")]
     Node(#[source] NodeCreationFailure),
     #[error(
@@ -429,6 +439,38 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
 
 /// How long a 100 Hz stream may be silent before it counts as lost.
 pub const SOURCE_LOST_AFTER: Duration = Duration::from_millis(250);
+
+/// Open files one subject's publishers hold (iceoryx2 0.10: 2 109 for 100 subjects,
+/// measured in `/proc/<pid>/fd`), and those the process needs besides.
+pub const FILES_PER_SUBJECT: u64 = 21;
+const FILES_BESIDES: u64 = 128;
+
+/// Raises the open-file limit to its hard limit if the publishers of `subjects` need
+/// more than the soft one; refuses when even the hard limit is too low.
+pub fn reserve_open_files(subjects: usize) -> Result<(), IpcError> {
+    let needed = subjects as u64 * FILES_PER_SUBJECT + FILES_BESIDES;
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit/setrlimit with a valid rlimit for this process.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) != 0 || limit.rlim_cur >= needed {
+            return Ok(());
+        }
+        if limit.rlim_max >= needed {
+            limit.rlim_cur = needed;
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &limit) == 0 {
+                return Ok(());
+            }
+        }
+    }
+    Err(IpcError::OpenFiles {
+        subjects,
+        needed,
+        limit: limit.rlim_max,
+    })
+}
 
 /// Least time between two sweeps for dead nodes in one process.
 pub const DEAD_NODE_SWEEP_PERIOD: Duration = Duration::from_secs(1);

@@ -4,6 +4,12 @@
 //! a subject given rewrites the subject id). Repeating, each pass after the first
 //! shifts sequence numbers and sensor times (frames, truth, hand loads) past the end
 //! of the previous one, so the stream continues instead of restarting.
+//!
+//! Fanned out (a load generator), one session is published as several subjects at
+//! once, each starting at another point of it: subject `first + j` of `n` sends, with
+//! frame `k`'s sequence number and time, the content of frame `(k + j·len/n) mod len`.
+//! Only IMU frames go out then (no truth, no hand loads), and the content jumps once
+//! per pass where it wraps around.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -39,7 +45,13 @@ pub struct ReplayConfig {
     pub repeat: bool,
     /// Publish as this subject (default: the recorded one).
     pub subject: Option<u32>,
+    /// Subjects to publish the session as, from `subject` on (1: as recorded).
+    pub fan_out: u32,
 }
+
+/// Subjects one replay may fan a session out to (the thousand per host the service is
+/// sized for, as `simulate --subjects`).
+pub const FAN_OUT_RANGE: std::ops::RangeInclusive<u32> = 1..=1000;
 
 /// Why a replay failed.
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +60,8 @@ pub enum ReplayError {
     Speed(f64),
     #[error(transparent)]
     Session(#[from] SessionError),
+    #[error("--fan-out {fan_out}: must be between 1 and 1000, and the last subject id within 2^32 (first {first})")]
+    FanOut { fan_out: u32, first: u32 },
     #[error("{file}: no IMU frames to replay")]
     NoFrames { file: String },
     #[error(transparent)]
@@ -65,7 +79,7 @@ pub enum ReplayError {
 /// What a replay sent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ReplayReport {
-    /// IMU frames published, over all passes.
+    /// IMU frames published, over all passes and subjects.
     pub frames: u64,
     /// Pauses longer than [`MAX_PACED_GAP_S`] replayed as one frame period, per pass.
     pub shortened_gaps: u64,
@@ -77,9 +91,11 @@ pub struct Replay {
     session: Session,
     subject: u32,
     node: Node<ipc::Service>,
-    imu: StreamPublisher<ImuFrame>,
-    truth: StreamPublisher<TruthFrame>,
-    hand_load: StreamPublisher<HandLoad>,
+    /// One per subject published as.
+    imu: Vec<StreamPublisher<ImuFrame>>,
+    /// Without fan-out only.
+    truth: Option<StreamPublisher<TruthFrame>>,
+    hand_load: Option<StreamPublisher<HandLoad>>,
 }
 
 impl Replay {
@@ -94,10 +110,25 @@ impl Replay {
             return Err(ReplayError::NoFrames { file: session.file });
         }
         let subject = config.subject.unwrap_or(session.header.subject_id);
+        let fan_out = config.fan_out;
+        if !FAN_OUT_RANGE.contains(&fan_out) || subject.checked_add(fan_out - 1).is_none() {
+            return Err(ReplayError::FanOut {
+                fan_out,
+                first: subject,
+            });
+        }
+        crate::ipc::reserve_open_files(fan_out as usize)?;
         let node = settings.node(&format!("ergostream-replay-{}", std::process::id()))?;
-        let imu = StreamPublisher::new(&node, Topic::Imu, subject)?;
-        let truth = StreamPublisher::new(&node, Topic::Truth, subject)?;
-        let hand_load = StreamPublisher::new(&node, Topic::HandLoad, subject)?;
+        let imu = (0..fan_out)
+            .map(|j| StreamPublisher::new(&node, Topic::Imu, subject + j))
+            .collect::<Result<Vec<_>, _>>()?;
+        let single = fan_out == 1;
+        let truth = single
+            .then(|| StreamPublisher::new(&node, Topic::Truth, subject))
+            .transpose()?;
+        let hand_load = single
+            .then(|| StreamPublisher::new(&node, Topic::HandLoad, subject))
+            .transpose()?;
         Ok(Replay {
             config,
             session,
@@ -159,11 +190,14 @@ impl Replay {
         let records = session.records() as f64;
         let mut sent = 0u64;
         let mut pass: u64 = 0;
+        let len = frames.len();
+        let offsets: Vec<usize> = (0..imu.len()).map(|j| j * len / imu.len()).collect();
         'outer: loop {
             let (seq_shift, time_shift) = (pass.saturating_mul(seq_step), pass.saturating_mul(time_step));
             let wall0 = Instant::now();
             // Recorded time left out of the pacing (long pauses), and the previous frame's.
             let (mut left_out_ns, mut previous_ns) = (0u64, t0);
+            let mut k = 0usize;
             for (i, r) in session.in_file_order().enumerate() {
                 match r {
                     RecordRef::Imu(f) => {
@@ -206,8 +240,17 @@ impl Replay {
                         if stopped() {
                             break 'outer;
                         }
-                        imu.send(&f).map_err(publish("an IMU frame"))?;
-                        sent += 1;
+                        for ((j, p), off) in imu.iter().enumerate().zip(&offsets) {
+                            let mut g = f;
+                            if j > 0 {
+                                g.samples = frames[(k + off) % len].samples;
+                                g.valid_mask = frames[(k + off) % len].valid_mask;
+                                g.subject_id = subject + j as u32;
+                            }
+                            p.send(&g).map_err(publish("an IMU frame"))?;
+                        }
+                        sent += imu.len() as u64;
+                        k += 1;
                         progress((i + 1) as f64 / records);
                     }
                     RecordRef::Truth(t) => {
@@ -215,13 +258,17 @@ impl Replay {
                         t.subject_id = subject;
                         t.sequence = t.sequence.saturating_add(seq_shift);
                         t.timestamp_ns = t.timestamp_ns.saturating_add(time_shift);
-                        truth.send(&t).map_err(publish("a truth frame"))?;
+                        if let Some(truth) = &truth {
+                            truth.send(&t).map_err(publish("a truth frame"))?;
+                        }
                     }
                     RecordRef::HandLoad(h) => {
                         let mut h = *h;
                         h.subject_id = subject;
                         h.timestamp_ns = h.timestamp_ns.saturating_add(time_shift);
-                        hand_load.send(&h).map_err(publish("a hand load"))?;
+                        if let Some(hand_load) = &hand_load {
+                            hand_load.send(&h).map_err(publish("a hand load"))?;
+                        }
                     }
                     RecordRef::Annotation(_) | RecordRef::Alert(_) => {}
                 }
