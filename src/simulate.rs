@@ -374,7 +374,8 @@ pub fn publish(
     if !PACING_SPEED_RANGE.contains(&pacing.speed) {
         return Err(PublishError::Speed(pacing.speed));
     }
-    crate::ipc::reserve_open_files(session.workers.len())?;
+    // IMU frames, truth and hand loads.
+    crate::ipc::reserve_open_files(session.workers.len(), 3)?;
     let mut publishers = Vec::new();
     for w in &session.workers {
         // A termination request while the services open ends the run before it starts.

@@ -77,12 +77,13 @@ pub enum IpcError {
         source: SemanticStringError,
     },
     #[error(
-        "{subjects} subjects need about {needed} open files ({FILES_PER_SUBJECT} each: three \
-         publish-subscribe and three event services), more than this process may open ({limit}): \
-         raise the limit (`ulimit -n`, systemd `LimitNOFILE=`) or run several publishers"
+        "{subjects} subjects need about {needed} open files ({per_subject} each: {FILES_PER_TOPIC} per \
+         published topic, a publish-subscribe and an event service), more than this process may \
+         open ({limit}): raise the limit (`ulimit -n`, systemd `LimitNOFILE=`) or run several publishers"
     )]
     OpenFiles {
         subjects: usize,
+        per_subject: u64,
         needed: u64,
         limit: u64,
     },
@@ -440,15 +441,17 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
 /// How long a 100 Hz stream may be silent before it counts as lost.
 pub const SOURCE_LOST_AFTER: Duration = Duration::from_millis(250);
 
-/// Open files one subject's publishers hold (iceoryx2 0.10: 2 109 for 100 subjects,
-/// measured in `/proc/<pid>/fd`), and those the process needs besides.
-pub const FILES_PER_SUBJECT: u64 = 21;
+/// Open files the publisher of one topic holds (iceoryx2 0.10: 2 109 for 100 subjects
+/// of three topics, measured in `/proc/<pid>/fd`), and those the process needs besides.
+pub const FILES_PER_TOPIC: u64 = 7;
 const FILES_BESIDES: u64 = 128;
 
-/// Raises the open-file limit to its hard limit if the publishers of `subjects` need
-/// more than the soft one; refuses when even the hard limit is too low.
-pub fn reserve_open_files(subjects: usize) -> Result<(), IpcError> {
-    let needed = subjects as u64 * FILES_PER_SUBJECT + FILES_BESIDES;
+/// Raises the open-file limit to its hard limit if the publishers of `topics` topics
+/// for each of `subjects` need more than the soft one; refuses when even the hard limit
+/// is too low.
+pub fn reserve_open_files(subjects: usize, topics: u64) -> Result<(), IpcError> {
+    let per_subject = topics * FILES_PER_TOPIC;
+    let needed = subjects as u64 * per_subject + FILES_BESIDES;
     let mut limit = libc::rlimit {
         rlim_cur: 0,
         rlim_max: 0,
@@ -467,6 +470,7 @@ pub fn reserve_open_files(subjects: usize) -> Result<(), IpcError> {
     }
     Err(IpcError::OpenFiles {
         subjects,
+        per_subject,
         needed,
         limit: limit.rlim_max,
     })

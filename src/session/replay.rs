@@ -117,7 +117,7 @@ impl Replay {
                 first: subject,
             });
         }
-        crate::ipc::reserve_open_files(fan_out as usize)?;
+        crate::ipc::reserve_open_files(fan_out as usize, if fan_out == 1 { 3 } else { 1 })?;
         let node = settings.node(&format!("ergostream-replay-{}", std::process::id()))?;
         let imu = (0..fan_out)
             .map(|j| StreamPublisher::new(&node, Topic::Imu, subject + j))
