@@ -584,7 +584,9 @@ fn two_characters_on_one_port_are_two_subjects() {
         {
             std::thread::sleep(Duration::from_micros(200));
         }
-        for s in [&a, &b, &c] {
+        // The unmapped character first: once the others' sample is received, its
+        // datagrams were read too (the bridge stops without reading what is queued).
+        for s in [&c, &a, &b] {
             for d in s.datagrams(k) {
                 socket.send_to(&d, addr).unwrap();
             }

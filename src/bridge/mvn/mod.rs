@@ -49,6 +49,8 @@ const RECEIVE_TIMEOUT: Duration = Duration::from_millis(5);
 /// Socket receive buffer asked for (bursts of a whole suit at 240 Hz, several
 /// characters), bytes; the kernel may cap it (`net.core.rmem_max`).
 const RECEIVE_BUFFER_BYTES: libc::c_int = 4 << 20;
+/// Datagrams read from the queue after a stop request, at most.
+const MAX_DRAINED: usize = 65_536;
 /// Largest UDP payload.
 const MAX_DATAGRAM: usize = 65536;
 
@@ -202,6 +204,17 @@ pub fn run(
         if last_status.elapsed() >= STATUS_EVERY {
             last_status = Instant::now();
             tracing::info!("{}", bridge.status_line());
+        }
+    }
+    // What arrived before the stop still counts: the queue is read to its end (at most
+    // a receive buffer's worth, so a sender that keeps sending cannot hold the stop up).
+    if socket.set_nonblocking(true).is_ok() {
+        for _ in 0..MAX_DRAINED {
+            let Ok((len, peer)) = socket.recv_from(&mut buf) else {
+                break;
+            };
+            bridge.datagram(&buf[..len], monotonic_ns(), Some(peer));
+            publishers.publish(&mut bridge)?;
         }
     }
     bridge.finish();
