@@ -60,9 +60,11 @@ pub enum Command {
     Run(run::RunArgs),
     /// Record one subject's streams into a session file (.ergo).
     Record(record::RecordArgs),
-    /// Publish a session file's frames on the live services with their recorded timing.
+    /// Publish a session file's (or any recording's) frames on the live services with
+    /// their recorded timing; `--fan-out N`: as N subjects at once (a load generator).
     Replay(replay::ReplayArgs),
-    /// The whole pipeline over a session file, in-process: CSV results and per-lift peaks.
+    /// The whole pipeline over a session file (or any recording `import` reads),
+    /// in-process: CSV results and per-lift peaks.
     Analyze(analyze::AnalyzeArgs),
     /// Write a session's sensor orientations as an OpenSim OpenSense .sto table.
     Export(interchange::ExportArgs),
