@@ -1,0 +1,118 @@
+//! A subscriber that stops reading (SIGSTOP for 10 s) loses frames itself and
+//! nothing else: the service keeps every frame and output, and another subscriber of the
+//! same topic receives them all. Its own test binary, so nothing else competes for the
+//! CPU while the subscribers keep up with the stream.
+
+mod common;
+
+use std::time::Duration;
+
+use common::procs::{
+    ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Prefix,
+};
+
+/// User + system CPU time of process `pid` so far, s.
+fn cpu_s(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    // Fields after the command name (which is in parentheses): utime is the 12th, stime the 13th.
+    let rest = &stat[stat.rfind(')').unwrap() + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    // SAFETY: sysconf with a valid name.
+    ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+}
+
+fn sequences(lines: &common::procs::Lines) -> Vec<u64> {
+    lines
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["sequence"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn a_stopped_subscriber_loses_frames_only_for_itself() {
+    let prefix = Prefix::new("slowsub");
+    let (mut service, log) = start_service(&prefix, 1);
+    let subscriber = |name: &str| {
+        let (p, out, err) = spawn_collecting(&mut ergostream(
+            &prefix,
+            &["subscribe", "loads", "--subject", "1", "--format", "jsonl"],
+        ));
+        wait_for(name, Duration::from_secs(20), || subscribed(&err));
+        (p, out)
+    };
+    let (mut steady, steady_out) = subscriber("the steady subscriber");
+    let (mut stopped, stopped_out) = subscriber("the subscriber to stop");
+    // 20 s of frames at 100 Hz (2 s still N-pose first).
+    let (mut sim, _, _) = spawn_collecting(&mut ergostream(
+        &prefix,
+        &[
+            "simulate",
+            "--task",
+            "stoop-symmetric-far",
+            "--count",
+            "2000",
+            "--noise",
+            "none",
+        ],
+    ));
+    wait_for("outputs", Duration::from_secs(20), || {
+        steady_out.lock().unwrap().len() >= 300
+    });
+    let pid = service.0.id();
+    let (before, t_before) = (cpu_s(pid), std::time::Instant::now());
+    std::thread::sleep(Duration::from_secs(2));
+    let running = (cpu_s(pid) - before) / t_before.elapsed().as_secs_f64();
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(stopped.0.id() as libc::pid_t, libc::SIGSTOP) };
+    let (during, t_during) = (cpu_s(pid), std::time::Instant::now());
+    std::thread::sleep(Duration::from_secs(10));
+    let while_stopped = (cpu_s(pid) - during) / t_during.elapsed().as_secs_f64();
+    // SAFETY: as above.
+    unsafe { libc::kill(stopped.0.id() as libc::pid_t, libc::SIGCONT) };
+    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    std::thread::sleep(Duration::from_millis(500));
+    for p in [&steady, &stopped] {
+        sigterm(p);
+    }
+    assert!(wait_exit(&mut steady, Duration::from_secs(20)).success());
+    assert!(wait_exit(&mut stopped, Duration::from_secs(20)).success());
+    sigterm(&service);
+    assert!(wait_exit(&mut service, Duration::from_secs(20)).success());
+    eprintln!(
+        "service CPU: {:.1} % of a core before, {:.1} % while a subscriber was stopped",
+        100.0 * running,
+        100.0 * while_stopped
+    );
+
+    let log = log.lock().unwrap().join("\n");
+    let outputs: u64 = log
+        .split(" outputs")
+        .next()
+        .and_then(|s| s.rsplit(", ").next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no output count in the log: {log}"));
+    assert!(log.contains("2000 frames received, 0 skipped"), "{log}");
+    let steady = sequences(&steady_out);
+    let stopped = sequences(&stopped_out);
+    // The steady subscriber has every output, in order, without a gap.
+    assert_eq!(steady.len() as u64, outputs, "{log}");
+    assert!(steady.windows(2).all(|w| w[1] == w[0] + 1));
+    // The stopped one lost what outran its buffer during the 10 s (1 000 outputs at
+    // 100 Hz against a buffer of 64), and nothing before or after.
+    let lost = outputs - stopped.len() as u64;
+    assert!(lost >= 900, "lost {lost} of {outputs}");
+    let gaps: Vec<(u64, u64)> = stopped
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert_eq!(gaps.len(), 1, "{gaps:?}");
+    assert_eq!(gaps[0].1 - gaps[0].0 - 1, lost);
+}
