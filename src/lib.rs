@@ -27,6 +27,7 @@
 //! The wire types of `ergostream_proto` keep their published names and layout.
 
 pub mod batch;
+pub mod bench;
 pub mod bridge;
 pub mod clock;
 pub mod describe;

@@ -1,6 +1,7 @@
 //! Command-line interface: argument types and the commands they run.
 
 mod analyze;
+mod bench;
 mod bridge;
 mod demo;
 mod dynamics;
@@ -78,6 +79,11 @@ pub enum Command {
     Send(send::SendArgs),
     /// Simulator and pipeline against ground truth: angle, L5/S1 and alert errors.
     Evaluate(evaluate::EvaluateArgs),
+    /// Measure the service under load on this host.
+    Bench {
+        #[command(subcommand)]
+        command: bench::BenchCommand,
+    },
     /// Vendor live streams published as IMU frames (Xsens MVN over UDP).
     Bridge {
         #[command(subcommand)]
@@ -196,6 +202,7 @@ pub fn run(cli: Cli) -> Result<()> {
             evaluate::run(&args)
         }
         Command::Send(args) => send::run(&args),
+        Command::Bench { command } => bench::run_command(&command),
         Command::Bridge { command } => bridge::run(&command),
         Command::Record(args) => record::run(&args),
         Command::Replay(args) => replay::run(&args),

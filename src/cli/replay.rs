@@ -33,6 +33,10 @@ pub struct ReplayArgs {
     /// each starting at another point of it; IMU frames only.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub fan_out: u32,
+    /// Stamp each IMU frame with the moment it is sent instead of its recorded time (to
+    /// measure latencies downstream).
+    #[arg(long)]
+    pub stamp_at_send: bool,
     #[command(flatten)]
     pub ipc: IpcArgs,
 }
@@ -49,6 +53,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         repeat: args.repeat,
         subject: args.subject,
         fan_out: args.fan_out,
+        stamp_at_send: args.stamp_at_send,
     };
     let replay = Replay::open(config, &args.ipc.settings()?)?;
     if let Some((records, damage)) = replay.damage() {

@@ -47,6 +47,9 @@ pub struct ReplayConfig {
     pub subject: Option<u32>,
     /// Subjects to publish the session as, from `subject` on (1: as recorded).
     pub fan_out: u32,
+    /// Stamp each IMU frame with CLOCK_MONOTONIC at sending instead of its recorded
+    /// time (for end-to-end latencies).
+    pub stamp_at_send: bool,
 }
 
 /// Subjects one replay may fan a session out to (the thousand per host the service is
@@ -246,6 +249,9 @@ impl Replay {
                                 g.samples = frames[(k + off) % len].samples;
                                 g.valid_mask = frames[(k + off) % len].valid_mask;
                                 g.subject_id = subject + j as u32;
+                            }
+                            if config.stamp_at_send {
+                                g.timestamp_ns = crate::clock::monotonic_ns();
                             }
                             p.send(&g).map_err(publish("an IMU frame"))?;
                         }

@@ -1,0 +1,354 @@
+//! `bench service`: the service under load, as a user runs it. Per subject count N: a
+//! session fanned out as N subjects (`replay --fan-out N --stamp-at-send`), the service
+//! (`run` for subjects 1..N) and one subscriber of every subject's loads (this
+//! process), each its own process on this host. Reported: CPU per subject-frame of each
+//! process (from `/proc/<pid>/stat`, and the generator's own count), frames lost on the
+//! way, end-to-end latency (IMU frame sent → its loads received), resident memory.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ergostream_proto::{LoadFrame, Topic};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetAttachmentId;
+
+use crate::clock::{monotonic_ns, process_cpu_s};
+use crate::ipc::{IpcError, IpcSettings, StreamSubscriber};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    /// The `ergostream` binary to start the generator and the service from.
+    pub exe: PathBuf,
+    pub subject_counts: Vec<u32>,
+    /// Seconds of streaming per subject count (after the session's still N-pose).
+    pub duration_s: f64,
+    /// Shared-memory prefix; each subject count adds its own suffix.
+    pub prefix: String,
+    /// Folder for the session and configurations.
+    pub work_dir: PathBuf,
+}
+
+/// One subject count's figures.
+#[derive(Debug, Clone, Default)]
+pub struct BenchRow {
+    pub subjects: u32,
+    /// IMU frames the generator sent, the service received and the loads received.
+    pub sent: u64,
+    pub service_received: u64,
+    pub service_outputs: u64,
+    pub loads_received: u64,
+    /// CPU per subject-frame, µs.
+    pub generator_us: f64,
+    pub service_us: f64,
+    pub subscriber_us: f64,
+    /// IMU frame sent → loads received, µs.
+    pub latency_p50_us: f64,
+    pub latency_p99_us: f64,
+    pub latency_max_us: f64,
+    /// Peak resident memory, MB.
+    pub generator_mb: f64,
+    pub service_mb: f64,
+    pub subscriber_mb: f64,
+}
+
+/// Why a bench could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("starting `{what}`")]
+    Start {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("`{what}` failed: {log}")]
+    Failed { what: String, log: String },
+    #[error("{0}")]
+    Timeout(String),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("{file}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A child with its standard error collected.
+struct Started {
+    child: Child,
+    log: Arc<Mutex<Vec<String>>>,
+}
+
+impl Drop for Started {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start(exe: &Path, prefix: &str, args: &[&str]) -> Result<Started, BenchError> {
+    let mut child = Command::new(exe)
+        .args(args)
+        .env(crate::ipc::PREFIX_ENV, prefix)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| BenchError::Start {
+            what: args.join(" "),
+            source,
+        })?;
+    let log = Arc::new(Mutex::new(Vec::new()));
+    if let Some(err) = child.stderr.take() {
+        let sink = log.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(err).lines().map_while(Result::ok) {
+                if let Ok(mut l) = sink.lock() {
+                    l.push(line);
+                }
+            }
+        });
+    }
+    Ok(Started { child, log })
+}
+
+/// User + system CPU time of `pid`, s; 0 once it is gone.
+fn cpu_of(pid: u32) -> f64 {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return 0.0;
+    };
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // SAFETY: sysconf with a valid name.
+    (ticks(11) + ticks(12)) / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+}
+
+/// Peak resident memory of `pid` (`self` for this process), MB; 0 once it is gone.
+fn peak_rss_mb(pid: &str) -> f64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<f64>().ok()))
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) -> Result<(), BenchError> {
+    let start = Instant::now();
+    while !done() {
+        if start.elapsed() > timeout {
+            return Err(BenchError::Timeout(format!("timed out waiting for {what}")));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
+}
+
+/// What the loads subscriber saw.
+#[derive(Debug, Default)]
+struct Received {
+    frames: u64,
+    latencies_ns: Vec<u64>,
+}
+
+/// Subscribes to every subject's loads on one WaitSet until `stop`; signals `ready`.
+fn subscribe_all(
+    settings: &IpcSettings,
+    subjects: u32,
+    ready: &AtomicBool,
+    stop: &AtomicBool,
+) -> Result<Received, IpcError> {
+    let node = settings.node(&format!("ergostream-bench-{}", std::process::id()))?;
+    let subs = (1..=subjects)
+        .map(|s| StreamSubscriber::<LoadFrame>::new(&node, Topic::Loads, s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(IpcError::WaitSet)?;
+    let mut guards = Vec::with_capacity(subs.len());
+    let mut index = ahash::AHashMap::new();
+    for (i, s) in subs.iter().enumerate() {
+        let g = waitset
+            .attach_notification(&s.listener)
+            .map_err(IpcError::Attach)?;
+        index.insert(WaitSetAttachmentId::from_guard(&g), i);
+        guards.push(g);
+    }
+    ready.store(true, Ordering::Relaxed);
+    let mut r = Received::default();
+    while !stop.load(Ordering::Relaxed) {
+        let mut on_wake = |id: WaitSetAttachmentId<ipc::Service>| {
+            if let Some(&i) = index.get(&id) {
+                let s = &subs[i];
+                s.drain_events();
+                while let Ok(Some(l)) = s.receive() {
+                    r.frames += 1;
+                    r.latencies_ns.push(monotonic_ns().saturating_sub(l.timestamp_ns));
+                }
+            }
+            CallbackProgression::Continue
+        };
+        waitset
+            .wait_and_process_once_with_timeout(&mut on_wake, Duration::from_millis(100))
+            .map_err(IpcError::Wait)?;
+    }
+    Ok(r)
+}
+
+/// Sums a count over the service's per-subject exit lines (`subject 3: 1998 frames
+/// received, 0 skipped, 1898 outputs, ...`): `field` is the word after the number.
+fn sum_of(log: &[String], field: &str) -> u64 {
+    log.iter()
+        .filter(|l| l.contains("frames received"))
+        .filter_map(|l| {
+            let before = l.split(&format!(" {field}")).next()?;
+            before.rsplit([' ', ':']).next()?.parse::<u64>().ok()
+        })
+        .sum()
+}
+
+fn percentile_us(sorted: &[u64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 * 1e-3
+}
+
+/// Runs the bench for every subject count in turn, calling `row` after each.
+pub fn run(config: &BenchConfig, mut row: impl FnMut(&BenchRow)) -> Result<Vec<BenchRow>, BenchError> {
+    let io = |file: &Path| {
+        let file = file.display().to_string();
+        move |source| BenchError::Io { file, source }
+    };
+    let session = config.work_dir.join("bench.ergo");
+    let s = session.display().to_string();
+    // The paper tasks' 2 s still N-pose first, then the stream measured.
+    let duration = format!("{}", config.duration_s + 3.0);
+    let sim = [
+        "simulate",
+        "--task",
+        "paper-tasks",
+        "--duration",
+        &duration,
+        "--noise",
+        "none",
+        "--fast",
+        "--force",
+        "--out",
+        &s,
+    ];
+    let mut made = start(&config.exe, &config.prefix, &sim)?;
+    let status = made.child.wait().map_err(io(&session))?;
+    if !status.success() {
+        let log = made.log.lock().map(|l| l.join("\n")).unwrap_or_default();
+        return Err(BenchError::Failed {
+            what: "simulate".into(),
+            log,
+        });
+    }
+    let mut rows = Vec::new();
+    for &n in &config.subject_counts {
+        let prefix = format!("{}{n}_", config.prefix);
+        let cfg = config.work_dir.join(format!("service-{n}.toml"));
+        let list: Vec<String> = (1..=n).map(|s| s.to_string()).collect();
+        std::fs::write(&cfg, format!("subjects = [{}]\n", list.join(", "))).map_err(io(&cfg))?;
+        let c = cfg.display().to_string();
+        let mut service = start(&config.exe, &prefix, &["run", "--config", &c])?;
+        let serving = || {
+            service.log.lock().map_or(0, |l| {
+                l.iter()
+                    .filter(|l| l.contains("waiting for a still N-pose to calibrate"))
+                    .count()
+            })
+        };
+        wait_for(
+            "the service's subjects",
+            Duration::from_secs(60 + u64::from(n) / 10),
+            || serving() >= n as usize,
+        )?;
+        let settings = IpcSettings::new(None, Some(&prefix))?;
+        let (ready, stop) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicBool::new(false)));
+        let subscriber = {
+            let (ready, stop) = (ready.clone(), stop.clone());
+            std::thread::spawn(move || subscribe_all(&settings, n, &ready, &stop))
+        };
+        wait_for("the subscriber", Duration::from_secs(60), || {
+            ready.load(Ordering::Relaxed)
+        })?;
+        let (service_cpu0, own_cpu0) = (cpu_of(service.child.id()), process_cpu_s());
+        let fan = n.to_string();
+        let mut generator = start(
+            &config.exe,
+            &prefix,
+            &[
+                "replay",
+                &s,
+                "--fan-out",
+                &fan,
+                "--subject",
+                "1",
+                "--stamp-at-send",
+            ],
+        )?;
+        let mut generator_mb = 0.0f64;
+        let gen_pid = generator.child.id().to_string();
+        while generator.child.try_wait().map_err(io(&session))?.is_none() {
+            generator_mb = generator_mb.max(peak_rss_mb(&gen_pid));
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        let service_cpu = cpu_of(service.child.id()) - service_cpu0;
+        stop.store(true, Ordering::Relaxed);
+        let received = subscriber
+            .join()
+            .map_err(|_| BenchError::Timeout("the subscriber thread panicked".into()))??;
+        let own_cpu = process_cpu_s() - own_cpu0;
+        let service_mb = peak_rss_mb(&service.child.id().to_string());
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(service.child.id() as libc::pid_t, libc::SIGTERM) };
+        let _ = service.child.wait();
+        let gen_log = generator.log.lock().map(|l| l.clone()).unwrap_or_default();
+        let service_log = service.log.lock().map(|l| l.clone()).unwrap_or_default();
+        let sent: u64 = gen_log
+            .iter()
+            .find_map(|l| l.strip_prefix("replayed ")?.split(' ').next()?.parse().ok())
+            .unwrap_or(0);
+        let generator_us = gen_log
+            .iter()
+            .find_map(|l| l.split(" frames (").nth(1)?.split(' ').next()?.parse().ok())
+            .unwrap_or(f64::NAN);
+        let mut latencies = received.latencies_ns;
+        latencies.sort_unstable();
+        let per = |cpu: f64| cpu * 1e6 / sent.max(1) as f64;
+        let r = BenchRow {
+            subjects: n,
+            sent,
+            service_received: sum_of(&service_log, "frames received"),
+            service_outputs: sum_of(&service_log, "outputs"),
+            loads_received: received.frames,
+            generator_us,
+            service_us: per(service_cpu),
+            subscriber_us: per(own_cpu),
+            latency_p50_us: percentile_us(&latencies, 0.5),
+            latency_p99_us: percentile_us(&latencies, 0.99),
+            latency_max_us: latencies.last().map_or(0.0, |v| *v as f64 * 1e-3),
+            generator_mb,
+            service_mb,
+            subscriber_mb: peak_rss_mb("self"),
+        };
+        row(&r);
+        rows.push(r);
+    }
+    Ok(rows)
+}

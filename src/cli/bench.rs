@@ -1,0 +1,100 @@
+//! `ergostream bench service`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+
+use ergostream::bench::{run, BenchConfig, BenchRow};
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Generator (`replay --fan-out`), service and one subscriber of every subject's
+    /// loads, each its own process: CPU per subject-frame, frames lost, latency and
+    /// memory per subject count.
+    Service(ServiceBenchArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ServiceBenchArgs {
+    /// Subject counts, comma-separated (each 1-1000).
+    #[arg(long, value_delimiter = ',', default_value = "10,100")]
+    pub subjects: Vec<u32>,
+    /// Seconds of streaming per subject count.
+    #[arg(long, default_value_t = 20.0)]
+    pub duration: f64,
+    /// Shared-memory prefix (each subject count adds its own suffix).
+    #[arg(long, default_value = "ergostream_bench_")]
+    pub prefix: String,
+    /// Folder for the bench's session and configurations (default: a temporary one).
+    #[arg(long, value_name = "DIR")]
+    pub work_dir: Option<PathBuf>,
+}
+
+pub fn run_command(command: &BenchCommand) -> Result<()> {
+    let BenchCommand::Service(args) = command;
+    if let Some(&n) = args.subjects.iter().find(|n| !(1..=1000).contains(*n)) {
+        bail!("--subjects {n}: each count must be between 1 and 1000");
+    }
+    if !(args.duration.is_finite() && (1.0..=3600.0).contains(&args.duration)) {
+        bail!("--duration {}: must be between 1 and 3600 s", args.duration);
+    }
+    let temporary = tempfile::Builder::new()
+        .prefix("ergostream-bench-")
+        .tempdir()
+        .context("a temporary folder")?;
+    let config = BenchConfig {
+        exe: std::env::current_exe().context("this program's path")?,
+        subject_counts: args.subjects.clone(),
+        duration_s: args.duration,
+        prefix: args.prefix.clone(),
+        work_dir: args
+            .work_dir
+            .clone()
+            .unwrap_or_else(|| temporary.path().to_path_buf()),
+    };
+    println!(
+        "{:>8} {:>10} {:>10} {:>10} {:>10} | {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7}",
+        "subjects",
+        "sent",
+        "service",
+        "outputs",
+        "loads rx",
+        "gen µs",
+        "svc µs",
+        "sub µs",
+        "p50 µs",
+        "p99 µs",
+        "max µs",
+        "gen MB",
+        "svc MB",
+        "sub MB"
+    );
+    let print = |r: &BenchRow| {
+        println!(
+            "{:>8} {:>10} {:>10} {:>10} {:>10} | {:>9.2} {:>9.2} {:>9.2} | {:>8.0} {:>8.0} {:>8.0} | {:>7.1} {:>7.1} {:>7.1}",
+            r.subjects,
+            r.sent,
+            r.service_received,
+            r.service_outputs,
+            r.loads_received,
+            r.generator_us,
+            r.service_us,
+            r.subscriber_us,
+            r.latency_p50_us,
+            r.latency_p99_us,
+            r.latency_max_us,
+            r.generator_mb,
+            r.service_mb,
+            r.subscriber_mb
+        );
+    };
+    run(&config, print)?;
+    println!(
+        "sent: IMU frames the generator published; service: those the service received; outputs: \
+         its loads frames; loads rx: those the subscriber received. CPU per subject-frame sent \
+         (generator: its own count while publishing; service and subscriber: during the stream). \
+         Latency: IMU frame sent -> its loads received. Memory: peak resident set."
+    );
+    Ok(())
+}
