@@ -5,8 +5,6 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -21,24 +19,8 @@ use ergostream_proto::{status, ImuFrame, Topic};
 use rand::seq::SliceRandom;
 use rand::Rng;
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: common::alloc::Counting = common::alloc::Counting;
 
 /// The segments MVN's 17 trackers sit on (pelvis, T8, head, shoulders, arms, legs).
 const TRACKER_SEGMENTS: [i32; 17] = [1, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 20, 21, 22];
@@ -822,7 +804,7 @@ fn the_steady_state_does_not_allocate() {
         }
         published += bridge.ready().count();
     }
-    let before = ALLOCATIONS.with(|c| c.get());
+    let before = common::alloc::allocations();
     for (k, d) in datagrams.iter().enumerate().skip(100) {
         // Every 50th sample's second datagram is lost and every 30th sent twice.
         for (i, x) in d.iter().enumerate() {
@@ -836,6 +818,6 @@ fn the_steady_state_does_not_allocate() {
         bridge.tick(k as u64 * 10_000_000);
         published += bridge.ready().count();
     }
-    assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
+    assert_eq!(common::alloc::allocations() - before, 0);
     assert_eq!(published, 2000 - 38);
 }

@@ -1,7 +1,6 @@
 //! The per-frame path allocates nothing: counted with a global allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
 
 use ergostream::dynamics::{
     forward_kinematics, rnea, rnea_top_down, Data, ExternalWrench, Pose, State, TopDown,
@@ -9,29 +8,8 @@ use ergostream::dynamics::{
 use ergostream::model::Model;
 use nalgebra::Vector3;
 
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (tests run in parallel threads).
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: common::alloc::Counting = common::alloc::Counting;
 
 #[test]
 fn rnea_and_forward_kinematics_do_not_allocate() {
@@ -45,7 +23,7 @@ fn rnea_and_forward_kinematics_do_not_allocate() {
         force_in_frame: Vector3::x(),
         moment_in_frame: Vector3::y(),
     });
-    let before = allocations();
+    let before = common::alloc::allocations();
     for i in 0..1000 {
         let t = i as f64 * 0.01;
         for k in 0..model.nv() {
@@ -56,7 +34,7 @@ fn rnea_and_forward_kinematics_do_not_allocate() {
         rnea_top_down(&model, &mut data, &state, &top_down).unwrap();
         forward_kinematics(&model, &mut data, &state.q, &Pose::identity());
     }
-    assert_eq!(allocations() - before, 0);
+    assert_eq!(common::alloc::allocations() - before, 0);
 }
 
 /// The live per-frame path: ingest checks, calibration, angles, filters, Newton–Euler
@@ -99,7 +77,7 @@ fn the_pipeline_per_frame_does_not_allocate() {
         let mut check = FrameCheck::default();
         let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
         let (mut outputs, mut alerts) = (0, 0);
-        let before = allocations();
+        let before = common::alloc::allocations();
         for f in &frames {
             let k = f.sequence as usize;
             if k > 0 && loads[k] != loads[k - 1] {
@@ -114,7 +92,7 @@ fn the_pipeline_per_frame_does_not_allocate() {
                 alerts += p.alerts().count();
             }
         }
-        assert_eq!(allocations() - before, 0, "root {}", root.name());
+        assert_eq!(common::alloc::allocations() - before, 0, "root {}", root.name());
         assert!(
             outputs > 600 && alerts > 0,
             "root {}: {outputs} outputs, {alerts} alerts",

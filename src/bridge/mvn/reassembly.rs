@@ -72,18 +72,21 @@ pub struct Sample {
     segments: u128,
 }
 
+/// A sample before any datagram: identity orientations, no sites.
+const EMPTY_SAMPLE: Sample = Sample {
+    time_code_ms: 0,
+    arrival_ns: 0,
+    message_type: 0,
+    sites: 0,
+    orientation_wxyz: [[1.0, 0.0, 0.0, 0.0]; N_SENSORS],
+    free_acc: [[0.0; 3]; N_SENSORS],
+    epoch: 0,
+    segments: 0,
+};
+
 impl Default for Sample {
     fn default() -> Self {
-        Sample {
-            time_code_ms: 0,
-            arrival_ns: 0,
-            message_type: 0,
-            sites: 0,
-            orientation_wxyz: [[1.0, 0.0, 0.0, 0.0]; N_SENSORS],
-            free_acc: [[0.0; 3]; N_SENSORS],
-            epoch: 0,
-            segments: 0,
-        }
+        EMPTY_SAMPLE
     }
 }
 
@@ -114,16 +117,7 @@ const EMPTY: Slot = Slot {
     received: 0,
     total: None,
     completed_ns: 0,
-    sample: Sample {
-        time_code_ms: 0,
-        arrival_ns: 0,
-        message_type: 0,
-        sites: 0,
-        orientation_wxyz: [[1.0, 0.0, 0.0, 0.0]; N_SENSORS],
-        free_acc: [[0.0; 3]; N_SENSORS],
-        epoch: 0,
-        segments: 0,
-    },
+    sample: EMPTY_SAMPLE,
 };
 
 /// What one character's window counted.
