@@ -350,23 +350,9 @@ fn a_simulated_suit_through_mvnx_analyses_like_the_simulator() {
         // The motion without rates (and without T3) through our CSV.
         run(&["export", &p("motion.ergo"), "--csv", &p("motion.csv"), "--force"]);
         let text = std::fs::read_to_string(p("motion.csv")).unwrap();
-        let (comments, cells): (Vec<&str>, Vec<&str>) = text.lines().partition(|l| l.starts_with('#'));
-        let rows: Vec<Vec<&str>> = cells.iter().map(|l| l.split(',').collect()).collect();
-        let keep: Vec<usize> = (0..rows[0].len())
-            .filter(|&k| {
-                let c = rows[0][k];
-                !(["_gx", "_gy", "_gz"].iter().any(|s| c.ends_with(s)) || c.starts_with("t3_"))
-            })
-            .collect();
-        let stripped: Vec<String> = comments
-            .iter()
-            .map(|c| c.to_string())
-            .chain(
-                rows.iter()
-                    .map(|r| keep.iter().map(|&k| r[k]).collect::<Vec<_>>().join(",")),
-            )
-            .collect();
-        std::fs::write(p("no_rates.csv"), stripped.join("\n")).unwrap();
+        let rates_or_t3 =
+            |c: &str| ["_gx", "_gy", "_gz"].iter().any(|s| c.ends_with(s)) || c.starts_with("t3_");
+        std::fs::write(p("no_rates.csv"), common::without_columns(&text, rates_or_t3)).unwrap();
         run(&[
             "import",
             &p("no_rates.csv"),

@@ -339,18 +339,8 @@ mod offline {
         let text = std::fs::read_to_string(p("s.csv")).unwrap();
         let (comments, cells): (Vec<&str>, Vec<&str>) = text.lines().partition(|l| l.starts_with('#'));
         let rows: Vec<Vec<&str>> = cells.iter().map(|l| l.split(',').collect()).collect();
-        let keep: Vec<usize> = (0..rows[0].len())
-            .filter(|&k| !["_gx", "_gy", "_gz"].iter().any(|s| rows[0][k].ends_with(s)))
-            .collect();
-        let stripped: Vec<String> = comments
-            .iter()
-            .map(|c| c.to_string())
-            .chain(
-                rows.iter()
-                    .map(|r| keep.iter().map(|&k| r[k]).collect::<Vec<_>>().join(",")),
-            )
-            .collect();
-        std::fs::write(p("no_rates.csv"), stripped.join("\n")).unwrap();
+        let rates = |c: &str| ["_gx", "_gy", "_gz"].iter().any(|s| c.ends_with(s));
+        std::fs::write(p("no_rates.csv"), super::common::without_columns(&text, rates)).unwrap();
         // The CSV without the right-foot (base) sensor in the first frames after the
         // N-pose window.
         let blanked: Vec<String> = comments

@@ -103,3 +103,20 @@ pub fn write_motion_only(session: &ergostream::session::reader::Session, path: &
     }
     w.flush().unwrap();
 }
+
+/// An orientation CSV's text without the columns whose header `drop` picks (`#`
+/// comment lines kept first).
+pub fn without_columns(text: &str, drop: impl Fn(&str) -> bool) -> String {
+    let (comments, cells): (Vec<&str>, Vec<&str>) = text.lines().partition(|l| l.starts_with('#'));
+    let rows: Vec<Vec<&str>> = cells.iter().map(|l| l.split(',').collect()).collect();
+    let keep: Vec<usize> = (0..rows[0].len()).filter(|&k| !drop(rows[0][k])).collect();
+    let kept = rows
+        .iter()
+        .map(|r| keep.iter().map(|&k| r[k]).collect::<Vec<_>>().join(","));
+    comments
+        .iter()
+        .map(|c| c.to_string())
+        .chain(kept)
+        .collect::<Vec<_>>()
+        .join("\n")
+}
