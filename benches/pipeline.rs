@@ -3,16 +3,19 @@
 //! plus the copy into the wire frames, from the right foot (`pipeline_frame_<filter>`)
 //! and from the pelvis (`pipeline_frame_<filter>_pelvis`). Frames come from the
 //! simulator with typical noise (stoop-asymmetric-close), replayed with increasing
-//! sequence numbers. Then the stages alone, the loads stage from each root among them.
+//! sequence numbers. Then the stages alone, the loads stage from each root among them,
+//! and the ergonomics stage with and without a scored sample.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ergostream::model::layout::SensorLayout;
 use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
 use ergostream::pipeline::calibrate::LayoutSource;
+use ergostream::pipeline::ergonomics::{Ergonomics, ErgonomicsConfig};
 use ergostream::pipeline::filter::{ChannelFilter, FilterKind};
 use ergostream::pipeline::heading::HeadingMode;
 use ergostream::pipeline::loads::LoadsStage;
+use ergostream::pipeline::monitor::Limits;
 use ergostream::pipeline::{filter_choice, Outcome, PipelineConfig, Root, SubjectPipeline};
 use ergostream::service::fill_outputs;
 use ergostream::sim::suit::Noise;
@@ -159,6 +162,27 @@ fn bench(c: &mut Criterion) {
             black_box(a[0])
         })
     });
+    // The ergonomics stage: a sample scored (forward kinematics, RULA, REBA; the live
+    // pipeline does this once per `score_period_s`, 10 Hz) and one passed through.
+    let up = nalgebra::Vector3::new(0.0, 9.81, 0.0);
+    for (name, period_s) in [
+        ("ergonomics_sample_scored", 0.01),
+        ("ergonomics_sample_passed", 60.0),
+    ] {
+        let config = ErgonomicsConfig {
+            score_period_s: period_s,
+            ..ErgonomicsConfig::default()
+        };
+        let mut e = Ergonomics::new(&model, Root::RightFoot, config, Limits::default()).unwrap();
+        let mut n: u64 = 0;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                n += 1;
+                e.push(&model, n * 10_000_000, n, black_box(&q0), &up, 0.0);
+                black_box(e.sample.is_some())
+            })
+        });
+    }
 }
 
 criterion_group!(benches, bench);

@@ -16,6 +16,7 @@ use crate::ingest::FrameCheck;
 use crate::model::layout::SensorLayout;
 use crate::model::spec::BodySpec;
 use crate::pipeline::calibrate::LayoutSource;
+use crate::pipeline::ergonomics::{Ergonomics, ErgonomicsError, HandGeometry, LiftScore};
 use crate::pipeline::heading::HeadingMode;
 use crate::pipeline::loads::{MissingOutput, TruthLoads};
 use crate::pipeline::monitor::{Limits, Monitor, Phase, Quantity};
@@ -58,6 +59,8 @@ pub enum EvaluateError {
     Model(#[from] MissingOutput),
     #[error("inverse dynamics")]
     Dynamics(#[from] RneaError),
+    #[error("the ergonomic scores")]
+    Ergonomics(#[from] ErgonomicsError),
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -103,6 +106,47 @@ pub struct Report {
     /// Each sensor's heading relative to the pelvis sensor's at the last frame (with
     /// `--headings shared` the estimate is zero).
     pub relative_headings: Vec<SensorHeading>,
+    /// The lifts scored by the NIOSH equation.
+    pub lifts: Vec<LiftReport>,
+}
+
+/// NIOSH geometry of one end of a lift, cm and degrees.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct LiftEnd {
+    pub h_cm: f64,
+    pub v_cm: f64,
+    pub a_deg: f64,
+}
+
+impl From<HandGeometry> for LiftEnd {
+    fn from(g: HandGeometry) -> Self {
+        LiftEnd {
+            h_cm: g.h_m * 100.0,
+            v_cm: g.v_m * 100.0,
+            a_deg: g.a_deg,
+        }
+    }
+}
+
+/// A lift the pipeline scored, with the same geometry of the true kinematics at the
+/// same instants.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiftReport {
+    /// Movement time of the origin and the destination, s.
+    pub start_s: f64,
+    pub end_s: f64,
+    pub load_kg: f64,
+    pub frequency_per_min: f64,
+    pub origin: LiftEnd,
+    pub destination: LiftEnd,
+    pub true_origin: LiftEnd,
+    pub true_destination: LiftEnd,
+    /// RWL (kg) and LI at the origin and the destination; LI `None` beyond the
+    /// equation's range (a multiplier 0).
+    pub rwl_origin_kg: f64,
+    pub rwl_destination_kg: f64,
+    pub li_origin: Option<f64>,
+    pub li_destination: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -195,6 +239,8 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
         (session.movement.duration_s() * 100.0).round() as u64 * u64::from(config.repetitions.max(1));
     // Truth history: q and L5/S1 values per frame.
     let mut truth_q: Vec<[f64; N_JOINT_VARIABLES]> = Vec::with_capacity(frames as usize);
+    let mut truth_base: Vec<[f64; 3]> = Vec::with_capacity(frames as usize);
+    let mut scored_lifts: Vec<LiftScore> = Vec::new();
     let mut truth_l5s1: Vec<[f64; 4]> = Vec::with_capacity(frames as usize);
     let mut truth_loads = TruthLoads::new(&model)?;
     let mut truth_monitor = Monitor::new(Limits {
@@ -222,6 +268,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
         let truth = *truth;
         let tv = truth_loads.process(&model, &truth)?.values();
         truth_q.push(truth.q);
+        truth_base.push(truth.base_acc_frame0);
         truth_l5s1.push(tv);
         for a in truth_monitor.push(truth.timestamp_ns, k, tv) {
             if a.phase == Phase::Start {
@@ -274,8 +321,9 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
                 for (s, (e, t)) in axes.iter_mut().zip(est.iter().zip(&truth_l5s1[j])) {
                     s.add(*e, *t);
                 }
+                scored_lifts.extend(pipeline.ergonomics.lift_score);
                 for a in pipeline.alerts() {
-                    if a.phase == Phase::Start {
+                    if a.phase == Phase::Start && a.quantity.is_l5s1() {
                         raised.push((frame.timestamp_ns, a.quantity, a.severity as u32));
                     }
                 }
@@ -309,7 +357,41 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
             estimated_min: s.est_min,
         })
         .collect::<Vec<_>>();
+    // The true geometry: the same measurement of the simulator's angles and base motion
+    // (frame k at sensor time 1 s + k periods; the frames of a lift's ends are in the
+    // history).
+    let mut true_stage = Ergonomics::new(
+        &model,
+        config.root,
+        pipeline_config.ergonomics,
+        pipeline_config.limits,
+    )?;
+    let mut true_geometry = |t_ns: u64| -> LiftEnd {
+        let k = ((t_ns.saturating_sub(1_000_000_000)) / period_ns) as usize;
+        let k = k.min(truth_q.len().saturating_sub(1));
+        true_stage
+            .hand_geometry(&model, &truth_q[k], &truth_base[k].into())
+            .into()
+    };
+    let lifts = scored_lifts
+        .iter()
+        .map(|l| LiftReport {
+            start_s: (l.start_ns as f64 - 1e9) * 1e-9,
+            end_s: (l.end_ns as f64 - 1e9) * 1e-9,
+            load_kg: l.load_kg,
+            frequency_per_min: l.frequency_per_min,
+            origin: l.origin.into(),
+            destination: l.destination.into(),
+            true_origin: true_geometry(l.start_ns),
+            true_destination: true_geometry(l.end_ns),
+            rwl_origin_kg: l.result.origin.rwl,
+            rwl_destination_kg: l.result.destination.rwl,
+            li_origin: l.result.origin.li,
+            li_destination: l.result.destination.li,
+        })
+        .collect();
     Ok(Report {
+        lifts,
         task: config.task.clone(),
         filter: filter.name.into(),
         root: config.root.name().into(),

@@ -204,6 +204,7 @@ fn row(i: u64) -> Row {
         flags: 0,
         q: [0.0; N_JOINT_VARIABLES],
         hand_load_kg: 0.0,
+        base_acc_in_base: [0.0, 9.81, 0.0],
         named: [1.0; N_NAMED_OUTPUTS],
         compression_n: 500.0,
     }

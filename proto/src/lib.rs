@@ -7,8 +7,9 @@ use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
 /// Bumped on any change of a wire layout or service. 2: [`JointFrame::named`]. 3: the
-/// gateway services ([`Topic::gateway_service_name`]).
-pub const FORMAT_VERSION: u32 = 3;
+/// gateway services ([`Topic::gateway_service_name`]). 4: the `scores` and `lifts`
+/// topics ([`ScoreFrame`], [`LiftEvent`]) and the score quantities of [`AlertEvent`].
+pub const FORMAT_VERSION: u32 = 4;
 
 /// The oldest [`FORMAT_VERSION`] whose recorded types ([`ImuFrame`], [`TruthFrame`],
 /// [`HandLoad`], [`AlertEvent`]) have this build's layout: session files written
@@ -390,7 +391,8 @@ pub struct AlertEvent {
     pub subject_id: u32,
     /// 1 start, 2 end.
     pub phase: u32,
-    /// 0 extension, 1 lateral flexion, 2 twist (N m), 3 compression (N).
+    /// 0 extension, 1 lateral flexion, 2 twist (N m), 3 compression (N); 4 a lift's
+    /// NIOSH lifting index, 5 the RULA grand score, 6 the REBA score (dimensionless).
     pub quantity: u32,
     /// 1 warning, 2 critical.
     pub severity: u32,
@@ -402,6 +404,148 @@ pub struct AlertEvent {
     pub impulse: f64,
     /// `end - start` for an end, s (0 for a start).
     pub duration_s: f64,
+}
+
+/// A score field [`ScoreFrame`] could not compute: a body part the suit does not
+/// measure.
+pub const NOT_MEASURED: u8 = 0xFF;
+
+/// RULA (McAtamney & Corlett 1993) and REBA (Hignett & McAtamney 2000) of one subject,
+/// published at the scoring rate (default 10 Hz). Every `u8` score is
+/// [`NOT_MEASURED`] when its part (or a table needing it) is not measured. Sides:
+/// 0 right, 1 left. 160 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.ScoreFrame.v1")]
+pub struct ScoreFrame {
+    /// Sequence number of the IMU frame the scores were computed with.
+    pub sequence: u64,
+    /// Sensor time the scores describe, ns.
+    pub estimate_time_ns: u64,
+    pub subject_id: u32,
+    /// [`flags`] of that output.
+    pub flags: u32,
+    /// RULA grand score 1–7 (the worse arm's), its action level 1–4, the side it comes
+    /// from, and 1 when both arms were scored.
+    pub rula: u8,
+    pub rula_action_level: u8,
+    pub rula_side: u8,
+    pub rula_both_sides: u8,
+    /// RULA part scores, right and left: upper arm 1–6, lower arm 1–3, wrist 1–4,
+    /// wrist twist 1–2.
+    pub rula_upper_arm: [u8; 2],
+    pub rula_lower_arm: [u8; 2],
+    pub rula_wrist: [u8; 2],
+    pub rula_wrist_twist: [u8; 2],
+    /// RULA neck 1–6, trunk 1–6, legs 1–2, muscle use 0–1, force/load 0–3.
+    pub rula_neck: u8,
+    pub rula_trunk: u8,
+    pub rula_legs: u8,
+    pub rula_muscle_use: u8,
+    pub rula_force_load: u8,
+    /// REBA score 1–15 (the worse arm's), its action level 0–4, the side, and 1 when
+    /// both arms were scored.
+    pub reba: u8,
+    pub reba_action_level: u8,
+    pub reba_side: u8,
+    pub reba_both_sides: u8,
+    /// REBA trunk 1–5, neck 1–3, legs 1–4.
+    pub reba_trunk: u8,
+    pub reba_neck: u8,
+    pub reba_legs: u8,
+    /// REBA part scores, right and left: upper arm 1–6, lower arm 1–2, wrist 1–3.
+    pub reba_upper_arm: [u8; 2],
+    pub reba_lower_arm: [u8; 2],
+    pub reba_wrist: [u8; 2],
+    /// REBA load/force 0–3, coupling 0–3, activity 0–3.
+    pub reba_load_force: u8,
+    pub reba_coupling: u8,
+    pub reba_activity: u8,
+    pub reserved: [u8; 7],
+    /// The trunk's flexion against the upright, degrees (forward +).
+    pub trunk_flexion_deg: f64,
+    /// Time spent at RULA action levels 1–4 since the service started, s.
+    pub rula_seconds_at_level: [f64; 4],
+    pub rula_not_measured_s: f64,
+    /// Time spent at REBA action levels 0–4 since the service started, s.
+    pub reba_seconds_at_level: [f64; 5],
+    pub reba_not_measured_s: f64,
+}
+
+/// One end of a lift in the revised NIOSH lifting equation (Waters et al. 1993). 88
+/// bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct NioshEnd {
+    /// Horizontal distance of the hands from the ankles' midpoint, cm.
+    pub h_cm: f64,
+    /// Height of the hands above the floor, cm.
+    pub v_cm: f64,
+    /// Asymmetry angle, degrees (≥ 0).
+    pub a_deg: f64,
+    /// The multipliers (0–1).
+    pub hm: f64,
+    pub vm: f64,
+    pub dm: f64,
+    pub am: f64,
+    pub fm: f64,
+    pub cm: f64,
+    /// Recommended weight limit, kg.
+    pub rwl_kg: f64,
+    /// Lifting index `load / RWL`; NaN when the RWL is 0 (beyond the equation's range).
+    pub li: f64,
+}
+
+/// A lift of one subject scored by the revised NIOSH lifting equation, published when
+/// the lift ends (the hand load returns to 0). 248 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ergostream.LiftEvent.v1")]
+pub struct LiftEvent {
+    /// Sequence number of the IMU frame that ended the lift.
+    pub sequence: u64,
+    /// Sensor time of the origin (load picked up) and of the destination, ns.
+    pub start_ns: u64,
+    pub end_ns: u64,
+    pub subject_id: u32,
+    /// NIOSH flags ([`niosh_flags`]) of the origin (bits 0–15) and the destination
+    /// (bits 16–31).
+    pub flags: u32,
+    /// 0 good, 1 fair, 2 poor.
+    pub coupling: u32,
+    /// 0 short (≤ 1 h), 1 moderate (≤ 2 h), 2 long (≤ 8 h).
+    pub work_duration: u32,
+    /// The end whose RWL is lower: 0 origin, 1 destination.
+    pub governing: u32,
+    pub reserved: u32,
+    /// Load lifted, kg.
+    pub load_kg: f64,
+    /// Lifts per minute, 15-minute average.
+    pub frequency_per_min: f64,
+    /// Vertical travel distance, as measured, cm.
+    pub travel_cm: f64,
+    pub origin: NioshEnd,
+    pub destination: NioshEnd,
+}
+
+/// Bits of [`LiftEvent::flags`] (per end).
+pub mod niosh_flags {
+    /// H below 25 cm: set to 25 (HM 1).
+    pub const H_RAISED: u32 = 1 << 0;
+    /// H above 63 cm: HM 0.
+    pub const H_BEYOND: u32 = 1 << 1;
+    /// V above 175 cm: VM 0.
+    pub const V_BEYOND: u32 = 1 << 2;
+    /// D below 25 cm: set to 25 (DM 1).
+    pub const D_RAISED: u32 = 1 << 3;
+    /// D above 175 cm: DM 0.
+    pub const D_BEYOND: u32 = 1 << 4;
+    /// A above 135°: AM 0.
+    pub const A_BEYOND: u32 = 1 << 5;
+    /// F below 0.2 lifts/min: set to 0.2.
+    pub const F_RAISED: u32 = 1 << 6;
+    /// F above the maximum of its Table 5 column: FM 0.
+    pub const F_BEYOND: u32 = 1 << 7;
 }
 
 /// Cumulative load of one subject, published once a second. 64 bytes.
@@ -465,10 +609,12 @@ pub enum Topic {
     Cumulative,
     HandLoad,
     Control,
+    Scores,
+    Lifts,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 8] = [
+    pub const ALL: [Topic; 10] = [
         Topic::Imu,
         Topic::Truth,
         Topic::Joints,
@@ -477,6 +623,8 @@ impl Topic {
         Topic::Cumulative,
         Topic::HandLoad,
         Topic::Control,
+        Topic::Scores,
+        Topic::Lifts,
     ];
 
     pub fn name(self) -> &'static str {
@@ -489,6 +637,8 @@ impl Topic {
             Topic::Cumulative => "cumulative",
             Topic::HandLoad => "hand_load",
             Topic::Control => "control",
+            Topic::Scores => "scores",
+            Topic::Lifts => "lifts",
         }
     }
 
@@ -543,6 +693,16 @@ mod tests {
     #[test]
     fn layouts_match_the_readme() {
         assert_eq!(size_of::<ImuSample>(), 48);
+        assert_eq!(size_of::<ScoreFrame>(), 160);
+        assert_eq!(offset_of!(ScoreFrame, rula), 24);
+        assert_eq!(offset_of!(ScoreFrame, reba), 41);
+        assert_eq!(offset_of!(ScoreFrame, trunk_flexion_deg), 64);
+        assert_eq!(offset_of!(ScoreFrame, reba_seconds_at_level), 112);
+        assert_eq!(size_of::<NioshEnd>(), 88);
+        assert_eq!(size_of::<LiftEvent>(), 248);
+        assert_eq!(offset_of!(LiftEvent, load_kg), 48);
+        assert_eq!(offset_of!(LiftEvent, origin), 72);
+        assert_eq!(offset_of!(LiftEvent, destination), 160);
         assert_eq!(offset_of!(ImuSample, free_acc_world), 16);
         assert_eq!(offset_of!(ImuSample, gyro_sensor), 28);
         assert_eq!(offset_of!(ImuSample, status), 40);

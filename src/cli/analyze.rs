@@ -9,8 +9,10 @@ use clap::Args;
 use super::interchange::RecordingArgs;
 use super::run::{HeadingsArg, RootArg};
 use super::BodyArgs;
+use ergostream::pipeline::ergonomics::LiftScore;
 use ergostream::pipeline::recording::FrameScreen;
 use ergostream::pipeline::{PipelineConfig, Root};
+use ergostream::scores::niosh::WorkDuration;
 use ergostream::session::analyze::{analyze, Filtering};
 use ergostream::session::{format, outputs};
 
@@ -155,7 +157,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             rejections(&a.screen)
         );
     };
-    let written = writer.finish(&a.lifts)?;
+    let written = writer.finish(&a.lifts, &a.time_at_level)?;
     let t0 = a.first_frame_ns.unwrap_or(0);
     let secs = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
     println!(
@@ -203,6 +205,74 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             l.peaks[1],
             l.peaks[2],
             l.peaks[3]
+        );
+    }
+    let scored: Vec<(usize, &LiftScore)> = a
+        .lifts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, l)| l.niosh.as_ref().map(|n| (i + 1, n)))
+        .collect();
+    if !scored.is_empty() {
+        println!(
+            "NIOSH (revised lifting equation, {} coupling, {} work):",
+            format!("{:?}", config.ergonomics.coupling).to_lowercase(),
+            match config.ergonomics.work_duration {
+                WorkDuration::UpTo1Hour => "short (<= 1 h)",
+                WorkDuration::UpTo2Hours => "moderate (<= 2 h)",
+                WorkDuration::UpTo8Hours => "long (<= 8 h)",
+            }
+        );
+        println!(
+            "{:>4} {:>7} {:>8} {:>22} {:>22} {:>7} {:>9} {:>9} {:>7}",
+            "lift",
+            "load kg",
+            "F /min",
+            "origin H V A",
+            "destination H V A",
+            "D cm",
+            "RWL o kg",
+            "RWL d kg",
+            "LI"
+        );
+        for (i, n) in scored {
+            let r = &n.result;
+            println!(
+                "{:>4} {:>7.1} {:>8.2} {:>8.1} {:>6.1} {:>6.1} {:>8.1} {:>6.1} {:>6.1} {:>7.1} {:>9.2} {:>9.2} {:>7}",
+                i,
+                n.load_kg,
+                n.frequency_per_min,
+                n.origin.h_m * 100.0,
+                n.origin.v_m * 100.0,
+                n.origin.a_deg,
+                n.destination.h_m * 100.0,
+                n.destination.v_m * 100.0,
+                n.destination.a_deg,
+                r.d,
+                r.origin.rwl,
+                r.destination.rwl,
+                n.lifting_index()
+                    .map_or("beyond".to_string(), |li| format!("{li:.2}"))
+            );
+        }
+    }
+    let t = &a.time_at_level;
+    let total = |v: &[f64], nm: f64| (v.iter().sum::<f64>() + nm).max(1e-9);
+    let share = |v: f64, total: f64| format!("{:.0} %", 100.0 * v / total);
+    let (rt, bt) = (
+        total(&t.rula_s, t.rula_not_measured_s),
+        total(&t.reba_s, t.reba_not_measured_s),
+    );
+    if a.score_samples > 0 {
+        println!(
+            "time at RULA action levels 1-4: {}; not measured {}",
+            t.rula_s.map(|v| share(v, rt)).join(", "),
+            share(t.rula_not_measured_s, rt)
+        );
+        println!(
+            "time at REBA action levels 0-4: {}; not measured {}",
+            t.reba_s.map(|v| share(v, bt)).join(", "),
+            share(t.reba_not_measured_s, bt)
         );
     }
     if let Some((rmse, peak, n)) = a.truth_rmse {

@@ -144,6 +144,39 @@ pub fn print(report: &Report) {
             format!("mean {mean:.0} ms, max {max:.0} ms")
         }
     );
+    if !report.lifts.is_empty() {
+        println!("NIOSH lifts (measured / true; H, V in cm, A in deg; RWL kg):");
+        let li = |v: Option<f64>| v.map_or("beyond range".to_string(), |v| format!("{v:.2}"));
+        for l in &report.lifts {
+            for (end, m, t, rwl, index) in [
+                ("origin", &l.origin, &l.true_origin, l.rwl_origin_kg, l.li_origin),
+                (
+                    "destination",
+                    &l.destination,
+                    &l.true_destination,
+                    l.rwl_destination_kg,
+                    l.li_destination,
+                ),
+            ] {
+                println!(
+                    "  {:6.2} s {end:<11} H {:5.1} / {:5.1}  V {:5.1} / {:5.1}  A {:5.1} / {:5.1}  RWL {:5.2}  LI {}",
+                    if end == "origin" { l.start_s } else { l.end_s },
+                    m.h_cm,
+                    t.h_cm,
+                    m.v_cm,
+                    t.v_cm,
+                    m.a_deg,
+                    t.a_deg,
+                    rwl,
+                    li(index)
+                );
+            }
+            println!(
+                "           load {:.1} kg, F {:.2} lifts/min",
+                l.load_kg, l.frequency_per_min
+            );
+        }
+    }
 }
 
 pub fn run(args: &EvaluateArgs) -> Result<()> {

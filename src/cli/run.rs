@@ -146,8 +146,8 @@ pub fn print_reports(reports: &[SubjectReport], out: &mut impl std::io::Write) -
     for r in reports {
         writeln!(
             out,
-            "subject {}: {} frames received, {} skipped, {} outputs, {} calibrations, {} alert events",
-            r.subject, r.received, r.rejected, r.outputs, r.calibrations, r.alerts
+            "subject {}: {} frames received, {} skipped, {} outputs, {} calibrations, {} alert events, {} lifts scored",
+            r.subject, r.received, r.rejected, r.outputs, r.calibrations, r.alerts, r.lifts
         )?;
         writeln!(
             out,

@@ -5,8 +5,8 @@ use std::io::Write;
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 use ergostream_proto::{
-    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, SensorSite, Topic,
-    TruthFrame, NAMED_ANGLES,
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
+    SensorSite, Topic, TruthFrame, NAMED_ANGLES,
 };
 use iceoryx2::prelude::CallbackProgression;
 
@@ -24,7 +24,7 @@ pub enum Format {
 
 #[derive(Debug, Clone, Args)]
 pub struct SubscribeArgs {
-    /// imu, truth, joints, loads, alerts, cumulative, hand_load or control.
+    /// imu, truth, joints, loads, alerts, cumulative, hand_load, control, scores or lifts.
     pub topic: String,
     #[arg(long, default_value_t = 1)]
     pub subject: u32,
@@ -196,6 +196,25 @@ fn print_cumulative(out: &mut impl Write, f: &CumulativeLoad, format: Format) ->
     }
 }
 
+fn print_scores(out: &mut impl Write, f: &ScoreFrame, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(
+            out,
+            "{:>8} {}",
+            f.sequence,
+            ergostream::describe::describe_scores(f)
+        ),
+    }
+}
+
+fn print_lift(out: &mut impl Write, f: &LiftEvent, format: Format) -> std::io::Result<()> {
+    match format {
+        Format::Jsonl => jsonl(out, f),
+        Format::Table => writeln!(out, "{}", ergostream::describe::describe_lift(f)),
+    }
+}
+
 fn print_hand_load(out: &mut impl Write, f: &HandLoad, format: Format) -> std::io::Result<()> {
     match format {
         Format::Jsonl => jsonl(out, f),
@@ -325,6 +344,8 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
             .timestamp_ns),
         Topic::HandLoad => plain!(HandLoad, print_hand_load, |f: &HandLoad| f.timestamp_ns),
         Topic::Control => plain!(Control, print_control, |f: &Control| f.timestamp_ns),
+        Topic::Scores => plain!(ScoreFrame, print_scores, |f: &ScoreFrame| f.estimate_time_ns),
+        Topic::Lifts => plain!(LiftEvent, print_lift, |f: &LiftEvent| f.end_ns),
     };
     out.flush()?;
     if let Some(e) = write_error {

@@ -332,6 +332,11 @@ impl Model {
         self.outputs.iter().position(|o| o.name == name)
     }
 
+    /// The frame the model file names `name` (`right_ankle_1`).
+    pub fn frame_named(&self, name: &str) -> Option<usize> {
+        self.file.frames.iter().find(|f| f.name == name).map(|f| f.id)
+    }
+
     pub fn angle_index(&self, name: &str) -> Option<usize> {
         self.angles.iter().position(|a| a.name == name)
     }

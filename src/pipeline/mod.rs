@@ -27,6 +27,7 @@ pub mod angles;
 pub mod base;
 pub mod calibrate;
 pub mod causal;
+pub mod ergonomics;
 pub mod filter;
 pub mod heading;
 pub mod kinematics;
@@ -47,6 +48,7 @@ use calibrate::{
     StillnessConfig,
 };
 use causal::CausalFilter;
+use ergonomics::{Ergonomics, ErgonomicsConfig, ErgonomicsError};
 use filter::{FilterError, FilterKind};
 use heading::{HeadingMode, HeadingStage};
 use kinematics::{Kinematics, RawKinematics};
@@ -127,6 +129,8 @@ pub struct PipelineConfig {
     pub layout: LayoutSource,
     /// How the sensors' headings are taken (default [`heading::DEFAULT_HEADING_MODE`]).
     pub headings: HeadingMode,
+    /// The ergonomic scores' settings.
+    pub ergonomics: ErgonomicsConfig,
 }
 
 impl Default for PipelineConfig {
@@ -140,6 +144,7 @@ impl Default for PipelineConfig {
             max_bridged_gap: 10,
             layout: LayoutSource::Declared(SensorLayout::FULL),
             headings: heading::DEFAULT_HEADING_MODE,
+            ergonomics: ErgonomicsConfig::default(),
         }
     }
 }
@@ -198,6 +203,10 @@ pub enum PipelineError {
     Loads(#[from] LoadsError),
     #[error("monitor limits: {0}")]
     Limits(#[from] monitor::LimitsError),
+    #[error(transparent)]
+    Ergonomics(#[from] ErgonomicsError),
+    #[error("ergonomics: {0}")]
+    ErgonomicsConfig(String),
     #[error("the model has {0} joint variables; the wire format carries 38")]
     Variables(usize),
     #[error("the model has {0} named outputs; the wire format carries 42, L5/S1 extension, lateral flexion and twist first")]
@@ -261,6 +270,10 @@ fn check_model(model: &Model, config: &PipelineConfig) -> Result<LoadsStage, Pip
         return Err(PipelineError::Variables(model.nv()));
     }
     config.limits.validate()?;
+    config
+        .ergonomics
+        .validate()
+        .map_err(PipelineError::ErgonomicsConfig)?;
     check_layout(config.layout, config.root)?;
     let loads = LoadsStage::new(model, config.root)?;
     if model.outputs.len() != ergostream_proto::N_NAMED_OUTPUTS || loads.l5s1.moments != [0, 1, 2] {
@@ -314,6 +327,9 @@ fn kinematics_stage(
     Ok(kinematics)
 }
 
+/// Most alert events one output can carry: the monitor's and the scores'.
+pub const MAX_PIPELINE_EVENTS: usize = MAX_EVENTS_PER_FRAME + ergonomics::MAX_EVENTS;
+
 /// The live assembly of one subject: calibration → raw kinematics → causal filter →
 /// loads → monitor, frame by frame.
 pub struct SubjectPipeline {
@@ -335,7 +351,9 @@ pub struct SubjectPipeline {
     /// L5/S1 compression of the last output, N.
     pub compression_n: f64,
     pub monitor: Monitor,
-    alerts: [Option<Alert>; MAX_EVENTS_PER_FRAME],
+    /// NIOSH per lift, RULA and REBA: the last output's lift and scores, if any.
+    pub ergonomics: Ergonomics,
+    alerts: [Option<Alert>; MAX_PIPELINE_EVENTS],
     /// [`flags`] of the last output.
     pub flags: u32,
     /// Sensor time the last output describes (frame time minus the filter delay), ns.
@@ -372,7 +390,8 @@ impl SubjectPipeline {
             data: Data::new(model),
             compression_n: 0.0,
             monitor: Monitor::new(config.limits),
-            alerts: [None; MAX_EVENTS_PER_FRAME],
+            ergonomics: Ergonomics::new(model, config.root, config.ergonomics, config.limits)?,
+            alerts: [None; MAX_PIPELINE_EVENTS],
             flags: 0,
             estimate_time_ns: 0,
             last_sequence: None,
@@ -440,7 +459,7 @@ impl SubjectPipeline {
     /// [`Self::alerts`]), and the next frame starts afresh (filters restart,
     /// calibration is kept).
     pub fn source_reset(&mut self) {
-        self.alerts = [None; MAX_EVENTS_PER_FRAME];
+        self.alerts = [None; MAX_PIPELINE_EVENTS];
         self.interrupt_alerts();
         self.last_sequence = None;
     }
@@ -449,6 +468,12 @@ impl SubjectPipeline {
         let sequence = self.last_sequence.unwrap_or(0);
         let mut slots = self.alerts.iter_mut().filter(|a| a.is_none());
         for alert in self.monitor.interrupt(sequence) {
+            if let Some(slot) = slots.next() {
+                *slot = Some(*alert);
+            }
+        }
+        self.ergonomics.interrupt(sequence);
+        for alert in self.ergonomics.alerts() {
             if let Some(slot) = slots.next() {
                 *slot = Some(*alert);
             }
@@ -462,7 +487,8 @@ impl SubjectPipeline {
 
     /// Processes one checked frame (see `ingest`).
     pub fn process(&mut self, model: &Model, frame: &ImuFrame) -> Result<Outcome, RneaError> {
-        self.alerts = [None; MAX_EVENTS_PER_FRAME];
+        self.alerts = [None; MAX_PIPELINE_EVENTS];
+        self.ergonomics.clear_outputs();
         let inherited = self.calibration_unverified();
         let step = self.calibrator.process(frame, &self.raw.q, &mut self.calibration);
         let outcome = match step {
@@ -473,6 +499,8 @@ impl SubjectPipeline {
                     self.headings.set_layout(model, c.layout);
                     self.headings.calibrated(c);
                 }
+                self.ergonomics
+                    .set_assumed(model, &self.kinematics.assumed_joints(model));
                 self.kinematics.start_at_n_pose(model, heading_rad, &mut self.raw);
                 self.last_sequence = None;
                 return Ok(Outcome::Calibrated { heading_rad });
@@ -500,6 +528,8 @@ impl SubjectPipeline {
         if let Some(c) = self.calibration.as_ref().filter(|_| replaced) {
             if self.kinematics.set_layout(model, c.layout, &mut self.raw) {
                 self.headings.set_layout(model, c.layout);
+                self.ergonomics
+                    .set_assumed(model, &self.kinematics.assumed_joints(model));
                 self.last_sequence = None;
             }
         }
@@ -543,6 +573,20 @@ impl SubjectPipeline {
                 .push(self.estimate_time_ns, frame.sequence, l5s1.values());
             for (slot, alert) in self.alerts.iter_mut().zip(events) {
                 *slot = Some(*alert);
+            }
+            self.ergonomics.push(
+                model,
+                self.estimate_time_ns,
+                frame.sequence,
+                &self.state.q,
+                &self.state.base.linear_acc_in_base,
+                self.state.hand_load_kg,
+            );
+            let mut free = self.alerts.iter_mut().filter(|a| a.is_none());
+            for alert in self.ergonomics.alerts() {
+                if let Some(slot) = free.next() {
+                    *slot = Some(*alert);
+                }
             }
         }
         Ok(outcome)

@@ -21,14 +21,32 @@ pub enum Quantity {
     Twist = 2,
     /// L5/S1 disc compression, N.
     Compression = 3,
+    /// Revised NIOSH lifting index of a lift (dimensionless; judged once per lift).
+    LiftingIndex = 4,
+    /// RULA grand score, 1–7.
+    Rula = 5,
+    /// REBA score, 1–15.
+    Reba = 6,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 4] = [
+    /// The L5/S1 quantities, judged every frame by [`Monitor`].
+    pub const L5S1: [Quantity; 4] = [
         Quantity::Extension,
         Quantity::LateralFlexion,
         Quantity::Twist,
         Quantity::Compression,
+    ];
+
+    /// Every quantity, in wire order (`AlertEvent::quantity`).
+    pub const ALL: [Quantity; 7] = [
+        Quantity::Extension,
+        Quantity::LateralFlexion,
+        Quantity::Twist,
+        Quantity::Compression,
+        Quantity::LiftingIndex,
+        Quantity::Rula,
+        Quantity::Reba,
     ];
 
     pub fn name(self) -> &'static str {
@@ -37,14 +55,37 @@ impl Quantity {
             Quantity::LateralFlexion => "lateral_flexion",
             Quantity::Twist => "twist",
             Quantity::Compression => "compression",
+            Quantity::LiftingIndex => "lifting_index",
+            Quantity::Rula => "rula",
+            Quantity::Reba => "reba",
         }
     }
 
+    /// For people: "L5/S1 extension moment", "REBA score".
+    pub fn title(self) -> &'static str {
+        match self {
+            Quantity::Extension => "L5/S1 extension moment",
+            Quantity::LateralFlexion => "L5/S1 lateral flexion moment",
+            Quantity::Twist => "L5/S1 twist moment",
+            Quantity::Compression => "L5/S1 compression",
+            Quantity::LiftingIndex => "lifting index",
+            Quantity::Rula => "RULA score",
+            Quantity::Reba => "REBA score",
+        }
+    }
+
+    /// `""` for the dimensionless scores.
     pub fn unit(self) -> &'static str {
         match self {
             Quantity::Compression => "N",
-            _ => "N m",
+            Quantity::Extension | Quantity::LateralFlexion | Quantity::Twist => "N m",
+            Quantity::LiftingIndex | Quantity::Rula | Quantity::Reba => "",
         }
+    }
+
+    /// Whether this is an L5/S1 quantity (else an ergonomic score).
+    pub fn is_l5s1(self) -> bool {
+        (self as usize) < Quantity::L5S1.len()
     }
 }
 
@@ -54,6 +95,15 @@ impl Quantity {
 pub struct Levels {
     pub warning: Option<f64>,
     pub critical: Option<f64>,
+}
+
+impl Levels {
+    pub fn at(&self, severity: Severity) -> Option<f64> {
+        match severity {
+            Severity::Warning => self.warning,
+            Severity::Critical => self.critical,
+        }
+    }
 }
 
 /// Limits of one subject. Defaults: NIOSH's action limit (3400 N) and maximum
@@ -73,6 +123,20 @@ pub struct Limits {
     /// An extension moment above this counts a lift (N m); it must fall below half of
     /// it before the next lift counts.
     pub lift_extension_nm: f64,
+    /// Lifting index of a lift (revised NIOSH equation): an alert when a lift's LI is
+    /// above a level. Defaults: 1 and 3 (Waters et al. 1994, Applications Manual,
+    /// section 1.4: "many workers" above 1, "nearly all" above 3).
+    pub lifting_index: Levels,
+    /// RULA grand score. Default: warning at 7 (action level 4, "investigate and
+    /// change immediately"; McAtamney & Corlett 1993).
+    pub rula: Levels,
+    /// REBA score. Defaults: warning at 8 (high risk), critical at 11 (very high risk;
+    /// Hignett & McAtamney 2000, table 7).
+    pub reba: Levels,
+    /// How long a RULA or REBA score must hold at or above a level (and below its
+    /// release level) before its alert starts (ends), s. Default 5 s: the methods score
+    /// held postures, not a moment passing through one.
+    pub score_dwell_s: f64,
 }
 
 impl Default for Limits {
@@ -88,6 +152,19 @@ impl Default for Limits {
             hysteresis: 0.05,
             min_duration_s: 0.03,
             lift_extension_nm: 60.0,
+            lifting_index: Levels {
+                warning: Some(1.0),
+                critical: Some(3.0),
+            },
+            rula: Levels {
+                warning: Some(7.0),
+                critical: None,
+            },
+            reba: Levels {
+                warning: Some(8.0),
+                critical: Some(11.0),
+            },
+            score_dwell_s: 5.0,
         }
     }
 }
@@ -106,6 +183,9 @@ impl Limits {
             Quantity::LateralFlexion => self.lateral_flexion_nm,
             Quantity::Twist => self.twist_nm,
             Quantity::Compression => self.compression_n,
+            Quantity::LiftingIndex => self.lifting_index,
+            Quantity::Rula => self.rula,
+            Quantity::Reba => self.reba,
         }
     }
 
@@ -143,6 +223,9 @@ impl Limits {
         if !(self.lift_extension_nm > 0.0 && self.lift_extension_nm.is_finite()) {
             return bad("lift_extension_nm", "must be a positive number");
         }
+        if !(self.score_dwell_s >= 0.0 && self.score_dwell_s.is_finite()) {
+            return bad("score_dwell_s", "must be a non-negative number of seconds");
+        }
         Ok(())
     }
 }
@@ -156,6 +239,8 @@ pub enum Severity {
 }
 
 impl Severity {
+    pub const BOTH: [Severity; 2] = [Severity::Warning, Severity::Critical];
+
     pub fn name(self) -> &'static str {
         match self {
             Severity::Warning => "warning",
@@ -192,7 +277,7 @@ pub struct Alert {
 }
 
 #[derive(Debug, Clone, Copy, Default)]
-struct Detector {
+pub(crate) struct Detector {
     active: bool,
     /// Start of the current run above (inactive) or below (active) the threshold.
     run_start_ns: Option<u64>,
@@ -200,6 +285,113 @@ struct Detector {
     impulse: f64,
     peak: f64,
     start_ns: u64,
+}
+
+/// An episode's start or end, from [`Detector::judge`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Episode {
+    pub phase: Phase,
+    pub start_ns: u64,
+    /// End only.
+    pub end_ns: u64,
+    pub peak: f64,
+    pub impulse: f64,
+}
+
+impl Episode {
+    pub fn alert(self, quantity: Quantity, severity: Severity, level: f64, sequence: u64) -> Alert {
+        Alert {
+            phase: self.phase,
+            quantity,
+            severity,
+            level,
+            start_ns: self.start_ns,
+            end_ns: self.end_ns,
+            peak: self.peak,
+            impulse: self.impulse,
+            sequence,
+        }
+    }
+}
+
+impl Detector {
+    /// Judges sample `v` at `t_ns` (`dt` s after the previous one) against `level`: an
+    /// episode starts once `v >= level` has held for `min_ns`, and ends once
+    /// `v < level (1 - hysteresis)` has held for `min_ns` (see the module's rules).
+    pub(crate) fn judge(
+        &mut self,
+        v: f64,
+        level: f64,
+        t_ns: u64,
+        dt: f64,
+        min_ns: u64,
+        hysteresis: f64,
+    ) -> Option<Episode> {
+        if !self.active {
+            if v >= level {
+                if self.run_start_ns.is_none() {
+                    self.run_start_ns = Some(t_ns);
+                    self.impulse = 0.0;
+                    self.peak = v;
+                } else {
+                    self.impulse += v * dt;
+                }
+                self.peak = self.peak.max(v);
+                let start = self.run_start_ns.unwrap_or(t_ns);
+                if t_ns.saturating_sub(start) >= min_ns {
+                    self.active = true;
+                    self.start_ns = start;
+                    self.run_start_ns = None;
+                    return Some(Episode {
+                        phase: Phase::Start,
+                        start_ns: start,
+                        end_ns: 0,
+                        peak: self.peak,
+                        impulse: self.impulse,
+                    });
+                }
+            } else {
+                self.run_start_ns = None;
+            }
+        } else if v < level * (1.0 - hysteresis) {
+            let start = *self.run_start_ns.get_or_insert(t_ns);
+            if t_ns.saturating_sub(start) >= min_ns {
+                let end = Episode {
+                    phase: Phase::End,
+                    start_ns: self.start_ns,
+                    end_ns: start,
+                    peak: self.peak,
+                    impulse: self.impulse,
+                };
+                *self = Detector::default();
+                return Some(end);
+            }
+        } else {
+            // The episode's impulse and peak count while the value is at or above the
+            // release level.
+            self.impulse += v * dt;
+            self.peak = self.peak.max(v);
+            self.run_start_ns = None;
+        }
+        None
+    }
+
+    /// The end of an active episode at `end_ns` (the stream broke off), and a reset.
+    pub(crate) fn interrupt(&mut self, end_ns: u64) -> Option<Episode> {
+        let end = self.active.then(|| Episode {
+            phase: Phase::End,
+            start_ns: self.start_ns,
+            end_ns: end_ns.max(self.start_ns),
+            peak: self.peak,
+            impulse: self.impulse,
+        });
+        *self = Detector::default();
+        end
+    }
+
+    pub(crate) fn active(&self) -> bool {
+        self.active
+    }
 }
 
 /// Running totals of one subject.
@@ -249,25 +441,11 @@ impl Monitor {
         self.events = [None; MAX_EVENTS_PER_FRAME];
         let end_ns = self.last_ns.unwrap_or(0);
         let mut n = 0;
-        for (qi, q) in Quantity::ALL.iter().enumerate() {
-            for (si, severity) in [Severity::Warning, Severity::Critical].into_iter().enumerate() {
-                let d = &self.detectors[qi][si];
-                let level = match severity {
-                    Severity::Warning => self.limits.levels(*q).warning,
-                    Severity::Critical => self.limits.levels(*q).critical,
-                };
-                if let (true, Some(level)) = (d.active, level) {
-                    self.events[n] = Some(Alert {
-                        phase: Phase::End,
-                        quantity: *q,
-                        severity,
-                        level,
-                        start_ns: d.start_ns,
-                        end_ns: end_ns.max(d.start_ns),
-                        peak: d.peak,
-                        impulse: d.impulse,
-                        sequence,
-                    });
+        for (qi, q) in Quantity::L5S1.iter().enumerate() {
+            for (si, severity) in Severity::BOTH.into_iter().enumerate() {
+                let level = self.limits.levels(*q).at(severity);
+                if let (Some(e), Some(level)) = (self.detectors[qi][si].interrupt(end_ns), level) {
+                    self.events[n] = Some(e.alert(*q, severity, level, sequence));
                     n += 1;
                 }
             }
@@ -301,74 +479,22 @@ impl Monitor {
         } else if self.in_lift && values[0] < 0.5 * self.limits.lift_extension_nm {
             self.in_lift = false;
         }
-        for (qi, q) in Quantity::ALL.iter().enumerate() {
+        for (qi, q) in Quantity::L5S1.iter().enumerate() {
             let v = match q {
                 Quantity::LateralFlexion | Quantity::Twist => values[qi].abs(),
                 _ => values[qi],
             };
             let levels = self.limits.levels(*q);
-            for (si, (severity, level)) in [
-                (Severity::Warning, levels.warning),
-                (Severity::Critical, levels.critical),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                let Some(level) = level else { continue };
-                let d = &mut self.detectors[qi][si];
-                let event = |phase, d: &Detector| Alert {
-                    phase,
-                    quantity: *q,
-                    severity,
-                    level,
-                    start_ns: d.start_ns,
-                    end_ns: if phase == Phase::End {
-                        d.run_start_ns.unwrap_or(t_ns)
-                    } else {
-                        0
-                    },
-                    peak: d.peak,
-                    impulse: d.impulse,
-                    sequence,
+            for (si, severity) in Severity::BOTH.into_iter().enumerate() {
+                let Some(level) = levels.at(severity) else {
+                    continue;
                 };
-                if !d.active {
-                    if v >= level {
-                        if d.run_start_ns.is_none() {
-                            d.run_start_ns = Some(t_ns);
-                            d.impulse = 0.0;
-                            d.peak = v;
-                        } else {
-                            d.impulse += v * dt;
-                        }
-                        d.peak = d.peak.max(v);
-                        let start = d.run_start_ns.unwrap_or(t_ns);
-                        if t_ns.saturating_sub(start) >= min_ns {
-                            d.active = true;
-                            d.start_ns = start;
-                            d.run_start_ns = None;
-                            if n_events < MAX_EVENTS_PER_FRAME {
-                                self.events[n_events] = Some(event(Phase::Start, d));
-                                n_events += 1;
-                            }
-                        }
-                    } else {
-                        d.run_start_ns = None;
+                let d = &mut self.detectors[qi][si];
+                if let Some(e) = d.judge(v, level, t_ns, dt, min_ns, self.limits.hysteresis) {
+                    if n_events < MAX_EVENTS_PER_FRAME {
+                        self.events[n_events] = Some(e.alert(*q, severity, level, sequence));
+                        n_events += 1;
                     }
-                } else if v < level * (1.0 - self.limits.hysteresis) {
-                    let start = *d.run_start_ns.get_or_insert(t_ns);
-                    if t_ns.saturating_sub(start) >= min_ns {
-                        if n_events < MAX_EVENTS_PER_FRAME {
-                            self.events[n_events] = Some(event(Phase::End, d));
-                            n_events += 1;
-                        }
-                        *d = Detector::default();
-                    }
-                } else {
-                    // The episode's impulse and peak count while the value is at or
-                    // above the release level.
-                    d.impulse += v * dt;
-                    d.peak = d.peak.max(v);
-                    d.run_start_ns = None;
                 }
             }
         }
@@ -377,11 +503,11 @@ impl Monitor {
 
     /// Alerts currently active: (quantity, severity).
     pub fn active(&self) -> impl Iterator<Item = (Quantity, Severity)> + '_ {
-        Quantity::ALL.iter().enumerate().flat_map(move |(qi, q)| {
-            [Severity::Warning, Severity::Critical]
+        Quantity::L5S1.iter().enumerate().flat_map(move |(qi, q)| {
+            Severity::BOTH
                 .into_iter()
                 .enumerate()
-                .filter(move |(si, _)| self.detectors[qi][*si].active)
+                .filter(move |(si, _)| self.detectors[qi][*si].active())
                 .map(move |(_, s)| (*q, s))
         })
     }

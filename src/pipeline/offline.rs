@@ -237,6 +237,7 @@ impl OfflinePipeline {
                 flags: self.flags | self.kinematics.assumed_flag(),
                 q: to_array(&self.state.q),
                 hand_load_kg: self.state.hand_load_kg,
+                base_acc_in_base: self.state.base.linear_acc_in_base.into(),
                 named: to_array(&self.data.named),
                 compression_n: l5s1.compression_n,
             });

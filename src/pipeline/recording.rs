@@ -42,6 +42,9 @@ pub struct Row {
     /// Joint angles, rad.
     pub q: [f64; N_JOINT_VARIABLES],
     pub hand_load_kg: f64,
+    /// The base's acceleration minus gravity, in the base frame (frame 0, or the pelvis
+    /// frame with the pelvis as the root), m/s^2.
+    pub base_acc_in_base: [f64; 3],
     /// The model's named outputs, N m.
     pub named: [f64; N_NAMED_OUTPUTS],
     pub compression_n: f64,
@@ -324,6 +327,7 @@ impl RecordingRun {
                     flags: pipeline.flags,
                     q: to_array(&pipeline.state.q),
                     hand_load_kg: pipeline.state.hand_load_kg,
+                    base_acc_in_base: pipeline.state.base.linear_acc_in_base.into(),
                     named: to_array(&pipeline.data.named),
                     compression_n: pipeline.compression_n,
                 });

@@ -44,22 +44,28 @@ pub enum Units {
     UsCustomary,
 }
 
-/// Hand-to-object coupling (section 1.3.6, Table 6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Hand-to-object coupling (section 1.3.6, Table 6); `good`, `fair`, `poor` in a
+/// configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Coupling {
     Good,
     Fair,
     Poor,
 }
 
-/// Duration of continuous lifting (section 1.3.5.2): the three columns of Table 5.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Duration of continuous lifting (section 1.3.5.2): the three columns of Table 5;
+/// `short`, `moderate`, `long` in a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum WorkDuration {
     /// Short: ≤ 1 h, followed by recovery of at least 1.0 × the work time.
+    #[serde(rename = "short")]
     UpTo1Hour,
     /// Moderate: > 1 h and ≤ 2 h, followed by recovery of at least 0.3 × the work time.
+    #[serde(rename = "moderate")]
     UpTo2Hours,
     /// Long: > 2 h and ≤ 8 h with standard rest allowances.
+    #[serde(rename = "long")]
     UpTo8Hours,
 }
 

@@ -9,6 +9,7 @@ use serde::Deserialize;
 use crate::files::{read_config, toml_error, ReadError};
 use crate::model::layout::{LayoutError, SensorLayout};
 use crate::pipeline::calibrate::LayoutSource;
+use crate::pipeline::ergonomics::ErgonomicsConfig;
 use crate::pipeline::heading::{HeadingMode, DEFAULT_HEADING_MODE};
 use crate::pipeline::monitor::{Limits, LimitsError};
 use crate::pipeline::{
@@ -44,6 +45,8 @@ pub enum InvalidConfig {
     CumulativePeriod(f64),
     #[error("{key}: {source}")]
     Limits { key: String, source: LimitsError },
+    #[error("{key}: {message}")]
+    Ergonomics { key: String, message: String },
     #[error("subject.{0}: subject ids are numbers")]
     SubjectId(String),
     #[error("{key}: {source}")]
@@ -104,6 +107,9 @@ pub struct ServiceConfig {
     pub gateway: Option<String>,
     /// Worker threads serving a gateway's subjects (default: one per core).
     pub workers: Option<usize>,
+    /// The ergonomic scores' settings for every subject (NIOSH coupling and work
+    /// duration, the RULA/REBA scoring period)...
+    pub ergonomics: ErgonomicsConfig,
 }
 
 /// A subject's own settings; the others are the common ones.
@@ -113,6 +119,8 @@ pub struct SubjectConfig {
     pub limits: Option<Limits>,
     /// ...unless a subject has its own: `[subject.<id>] layout = "lower-body"`.
     pub layout: Option<LayoutValue>,
+    /// ...unless a subject has its own: `[subject.<id>] ergonomics = { coupling = "poor" }`.
+    pub ergonomics: Option<ErgonomicsConfig>,
 }
 
 impl Default for ServiceConfig {
@@ -128,6 +136,7 @@ impl Default for ServiceConfig {
             layout: None,
             gateway: None,
             workers: None,
+            ergonomics: ErgonomicsConfig::default(),
         }
     }
 }
@@ -172,6 +181,12 @@ impl ServiceConfig {
             key: "limits".into(),
             source,
         })?;
+        self.ergonomics
+            .validate()
+            .map_err(|message| InvalidConfig::Ergonomics {
+                key: "ergonomics".into(),
+                message,
+            })?;
         let root = self.root_choice()?;
         check_layout_value(&self.layout, "layout", root)?;
         if let Some(g) = &self.gateway {
@@ -198,6 +213,12 @@ impl ServiceConfig {
                 })?;
             }
             check_layout_value(&s.layout, &format!("subject.{id}.layout"), root)?;
+            if let Some(e) = &s.ergonomics {
+                e.validate().map_err(|message| InvalidConfig::Ergonomics {
+                    key: format!("subject.{id}.ergonomics"),
+                    message,
+                })?;
+            }
         }
         Ok(())
     }
@@ -222,6 +243,13 @@ impl ServiceConfig {
     pub fn worker_count(&self) -> usize {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         self.workers.unwrap_or(cores).min(self.subjects.len()).max(1)
+    }
+
+    pub fn ergonomics_for(&self, subject: u32) -> ErgonomicsConfig {
+        self.subject
+            .get(&subject.to_string())
+            .and_then(|s| s.ergonomics)
+            .unwrap_or(self.ergonomics)
     }
 
     pub fn limits_for(&self, subject: u32) -> Limits {

@@ -12,7 +12,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use ergostream_proto::{
-    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, Topic,
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
+    Topic,
 };
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -37,6 +38,8 @@ struct Batch {
     loads: (GatewayPublisher<LoadFrame>, Vec<LoadFrame>),
     alerts: (GatewayPublisher<AlertEvent>, Vec<AlertEvent>),
     cumulative: (GatewayPublisher<CumulativeLoad>, Vec<CumulativeLoad>),
+    scores: (GatewayPublisher<ScoreFrame>, Vec<ScoreFrame>),
+    lifts: (GatewayPublisher<LiftEvent>, Vec<LiftEvent>),
 }
 
 /// Stages `value`, sending what is staged first when the buffer is full (it never grows).
@@ -80,6 +83,14 @@ impl Batch {
                 GatewayPublisher::new(node, Topic::Cumulative, gateway)?,
                 Vec::with_capacity(n),
             ),
+            scores: (
+                GatewayPublisher::new(node, Topic::Scores, gateway)?,
+                Vec::with_capacity(n),
+            ),
+            lifts: (
+                GatewayPublisher::new(node, Topic::Lifts, gateway)?,
+                Vec::with_capacity(n),
+            ),
         })
     }
 
@@ -87,7 +98,9 @@ impl Batch {
         flush(&mut self.joints)?;
         flush(&mut self.loads)?;
         flush(&mut self.alerts)?;
-        flush(&mut self.cumulative)
+        flush(&mut self.cumulative)?;
+        flush(&mut self.scores)?;
+        flush(&mut self.lifts)
     }
 }
 
@@ -103,6 +116,12 @@ impl Outputs for Batch {
     }
     fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError> {
         stage(&mut self.cumulative, cumulative)
+    }
+    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError> {
+        stage(&mut self.scores, scores)
+    }
+    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcError> {
+        stage(&mut self.lifts, lift)
     }
 }
 

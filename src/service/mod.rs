@@ -20,7 +20,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use ergostream_proto::{
-    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, Topic,
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
+    Topic,
 };
 use iceoryx2::prelude::{ipc, CallbackProgression, Node};
 
@@ -56,6 +57,8 @@ pub struct SubjectReport {
     /// Second publishers seen while a source was live, and their frames, dropped.
     pub second_publishers: u64,
     pub second_publisher_frames: u64,
+    /// Lifts scored by the NIOSH equation.
+    pub lifts: u64,
 }
 
 /// Why one subject's task stopped.
@@ -101,6 +104,8 @@ pub struct SubjectTopics {
     pub loads: StreamPublisher<LoadFrame>,
     pub alerts: StreamPublisher<AlertEvent>,
     pub cumulative: StreamPublisher<CumulativeLoad>,
+    pub scores: StreamPublisher<ScoreFrame>,
+    pub lifts: StreamPublisher<LiftEvent>,
 }
 
 impl SubjectTopics {
@@ -110,6 +115,8 @@ impl SubjectTopics {
             loads: StreamPublisher::new(node, Topic::Loads, subject)?,
             alerts: StreamPublisher::new(node, Topic::Alerts, subject)?,
             cumulative: StreamPublisher::new(node, Topic::Cumulative, subject)?,
+            scores: StreamPublisher::new(node, Topic::Scores, subject)?,
+            lifts: StreamPublisher::new(node, Topic::Lifts, subject)?,
         })
     }
 }
@@ -126,6 +133,12 @@ impl Outputs for SubjectTopics {
     }
     fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError> {
         self.cumulative.send(cumulative).map(drop)
+    }
+    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError> {
+        self.scores.send(scores).map(drop)
+    }
+    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcError> {
+        self.lifts.send(lift).map(drop)
     }
 }
 
@@ -186,6 +199,7 @@ pub async fn supervise(
         root,
         limits: config.limits_for(subject),
         layout: config.layout_for(subject),
+        ergonomics: config.ergonomics_for(subject),
         headings,
         ..PipelineConfig::default()
     };
@@ -214,7 +228,7 @@ pub async fn supervise(
         }
         None => {
             // Seven topics per subject, subscribed or published.
-            crate::ipc::reserve_open_files(config.subjects.len(), 8)?;
+            crate::ipc::reserve_open_files(config.subjects.len(), 10)?;
             for &subject in &config.subjects {
                 let pipeline = pipeline_of(subject);
                 let (settings, model, stop) = (settings.clone(), model.clone(), stop.clone());

@@ -2,12 +2,14 @@
 //! a gateway's): ingest checks, the source in use, the pipeline, and the outputs handed
 //! to an [`Outputs`] sink. No allocation per frame.
 
-use ergostream_proto::{AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame};
+use ergostream_proto::{
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
+};
 
 use super::source::{NewSource, SourceTracker, SourceVerdict};
-use super::wire::{alert_event, fill_outputs};
+use super::wire::{alert_event, fill_outputs, lift_event, score_frame};
 use super::{SubjectError, SubjectReport};
-use crate::describe::describe_alert;
+use crate::describe::{describe_alert, describe_lift};
 use crate::ingest::FrameCheck;
 use crate::ipc::{IpcError, Origin};
 use crate::model::Model;
@@ -21,6 +23,8 @@ pub trait Outputs {
     fn loads(&mut self, loads: &LoadFrame) -> Result<(), IpcError>;
     fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError>;
     fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError>;
+    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError>;
+    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcError>;
 }
 
 /// An origin for the log.
@@ -275,6 +279,16 @@ impl SubjectTask {
         out.joints(&self.joints)?;
         out.loads(&self.loads)?;
         self.report.outputs += 1;
+        let ergonomics = &self.pipeline.ergonomics;
+        if let Some(l) = &ergonomics.lift_score {
+            self.report.lifts += 1;
+            let ev = lift_event(subject, l);
+            tracing::info!("{}", describe_lift(&ev));
+            out.lift(&ev)?;
+        }
+        if let Some(s) = &ergonomics.sample {
+            out.scores(&score_frame(subject, self.pipeline.flags, s))?;
+        }
         self.publish_alerts(out)?;
         if self.pipeline.estimate_time_ns >= self.next_cumulative_ns {
             self.next_cumulative_ns = self

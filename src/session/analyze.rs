@@ -30,6 +30,7 @@ use crate::dynamics::RneaError;
 use crate::model::layout::SensorLayout;
 use crate::model::Model;
 use crate::pipeline::calibrate::LayoutSource;
+use crate::pipeline::ergonomics::{Ergonomics, ErgonomicsError, LiftScore, ScoreSample, TimeAtLevel};
 use crate::pipeline::loads::{L5S1Outputs, MissingOutput, TruthLoads};
 use crate::pipeline::monitor::{Alert, Phase};
 use crate::pipeline::recording::{FrameScreen, RecordingError, RecordingRun};
@@ -45,13 +46,20 @@ pub struct Lift {
     /// Largest |value| over the lift: extension, lateral flexion, twist (N m),
     /// compression (N).
     pub peaks: [f64; 4],
+    /// The NIOSH equation of a lift with a hand load (the session's hand-load records).
+    pub niosh: Option<LiftScore>,
 }
 
-/// Where an analysis' rows and alert events go, in the order they are produced.
+/// Where an analysis' rows, alert events and score samples go, in the order they are
+/// produced.
 pub trait Sink {
     type Error;
     fn rows(&mut self, rows: &[Row]) -> Result<(), Self::Error>;
     fn alerts(&mut self, alerts: &[Alert]) -> Result<(), Self::Error>;
+    /// RULA and REBA samples; a sink that keeps no scores takes them and drops them.
+    fn scores(&mut self, _scores: &[ScoreSample]) -> Result<(), Self::Error> {
+        Ok(())
+    }
 }
 
 /// What an analysis found.
@@ -68,6 +76,10 @@ pub struct Analysis<S> {
     pub alert_events: u64,
     pub alert_starts: u64,
     pub lifts: Vec<Lift>,
+    /// Time at each RULA and REBA action level over the session.
+    pub time_at_level: TimeAtLevel,
+    /// Score samples (RULA and REBA).
+    pub score_samples: u64,
     /// The session's sensor layout (its header's).
     pub layout: SensorLayout,
     /// The joints it has no sensor for, held at their N-pose angles (model joint names).
@@ -111,6 +123,8 @@ pub enum AnalyzeError<E> {
     Model(#[from] MissingOutput),
     #[error("inverse dynamics of the truth")]
     Truth(#[from] RneaError),
+    #[error("the ergonomic scores")]
+    Ergonomics(#[from] ErgonomicsError),
     #[error("writing the outputs")]
     Sink(#[source] E),
 }
@@ -144,6 +158,13 @@ pub fn analyze<R: Read, S: Sink>(
     config.layout = LayoutSource::Declared(layout);
     let assumed_joints = assumed_joints(model, layout).map_err(setup)?;
     let mut run = RecordingRun::new(model, config, filtering)?;
+    // The scores are taken from the rows, whichever assembly made them (the live
+    // pipeline's own score alerts are left out for these).
+    let mut ergonomics = Ergonomics::new(model, config.root, config.ergonomics, config.limits)?;
+    ergonomics.set_assumed(model, &assumed_joints);
+    let mut niosh: Vec<LiftScore> = Vec::new();
+    let mut scores: Vec<ScoreSample> = Vec::new();
+    let mut last_row_ns: Option<u64> = None;
     let mut truth = TruthMatch::new(model, l5s1)?;
     let lift_nm = config.limits.lift_extension_nm;
     let mut lifts = [LiftTracker::new(true, lift_nm), LiftTracker::new(false, lift_nm)];
@@ -157,6 +178,8 @@ pub fn analyze<R: Read, S: Sink>(
         alert_events: 0,
         alert_starts: 0,
         lifts: Vec::new(),
+        time_at_level: TimeAtLevel::default(),
+        score_samples: 0,
         layout,
         assumed_joints,
         seen_sensors: 0,
@@ -212,13 +235,31 @@ pub fn analyze<R: Read, S: Sink>(
         if last {
             run.finish(model)?;
         }
+        run.alerts.retain(|a| a.quantity.is_l5s1());
         for r in &run.rows {
             truth.row(r);
             lifts.iter_mut().for_each(|l| l.row(r, &l5s1));
+            if r.flags & ergostream_proto::flags::WARMING_UP != 0 {
+                continue;
+            }
+            if last_row_ns.is_some_and(|t| r.time_ns > t + LIFT_BREAK_NS) {
+                ergonomics.interrupt(r.sequence);
+                run.alerts.extend(ergonomics.alerts());
+            }
+            last_row_ns = Some(r.time_ns);
+            let base_acc = nalgebra::Vector3::from(r.base_acc_in_base);
+            ergonomics.push(model, r.time_ns, r.sequence, &r.q, &base_acc, r.hand_load_kg);
+            niosh.extend(ergonomics.lift_score);
+            scores.extend(ergonomics.sample);
+            run.alerts.extend(ergonomics.alerts());
         }
         a.pipeline_s += started.elapsed().as_secs_f64();
         let started = Instant::now();
-        if !run.rows.is_empty() || !run.alerts.is_empty() {
+        if last {
+            ergonomics.interrupt(0);
+            run.alerts.extend(ergonomics.alerts());
+        }
+        if !run.rows.is_empty() || !run.alerts.is_empty() || !scores.is_empty() {
             let sink = match &mut a.sink {
                 Some(s) => s,
                 None => {
@@ -229,6 +270,9 @@ pub fn analyze<R: Read, S: Sink>(
             };
             sink.rows(&run.rows).map_err(AnalyzeError::Sink)?;
             sink.alerts(&run.alerts).map_err(AnalyzeError::Sink)?;
+            sink.scores(&scores).map_err(AnalyzeError::Sink)?;
+            a.score_samples += scores.len() as u64;
+            scores.clear();
             a.rows += run.rows.len() as u64;
             a.alert_events += run.alerts.len() as u64;
             a.alert_starts += run.alerts.iter().filter(|e| e.phase == Phase::Start).count() as u64;
@@ -242,6 +286,14 @@ pub fn analyze<R: Read, S: Sink>(
     }
     let [by_load, by_extension] = lifts;
     a.lifts = if has_loads { by_load } else { by_extension }.finish();
+    // Each load episode's NIOSH result: the one that starts within it.
+    for l in &mut a.lifts {
+        l.niosh = niosh
+            .iter()
+            .find(|n| n.start_ns >= l.start_ns && n.start_ns <= l.end_ns)
+            .copied();
+    }
+    a.time_at_level = ergonomics.time_at_level;
     a.truth_rmse = truth.rmse();
     a.screen = run.screen;
     Ok(a)
@@ -355,6 +407,7 @@ impl LiftTracker {
                     start_ns: r.time_ns,
                     end_ns: r.time_ns,
                     peaks: [0.0; 4],
+                    niosh: None,
                 })
             }
             (Some(l), false) => {

@@ -1,7 +1,9 @@
 //! An analysis written into a folder as it runs: `angles.csv` (the model's named joint
 //! angles, degrees), `joints.csv` (its joint variables `q_<frame>`, rad), `loads.csv`,
-//! `alerts.csv`, `lifts.csv`, the OpenSim files `joints.mot` (the named angles,
-//! degrees) and `loads.sto` ([`super::opensim`]) and the plot `l5s1.png`
+//! `alerts.csv`, `lifts.csv` (per lift: peaks, and the NIOSH equation where the lift
+//! has a hand load), `scores.csv` (RULA and REBA), `action_levels.csv` (time at each
+//! action level), the OpenSim files `joints.mot` (the named angles, degrees) and
+//! `loads.sto` ([`super::opensim`]) and the plots `l5s1.png` and `scores.png`
 //! ([`super::plot`]). Times count from the session's first frame, as `inspect`'s do.
 //!
 //! [`Writer`] is the analysis' [`Sink`]: rows and alerts go in batches to a thread
@@ -24,15 +26,17 @@ use std::time::Instant;
 
 use super::analyze::{Lift, Row, Sink};
 use super::opensim;
-use super::plot::{l5s1_png, AlertSpans, Decimator, PlotError};
+use super::plot::{l5s1_png, quantities_png, AlertSpans, Decimator, PlotError};
 use super::table::TableWriter;
 use crate::files::{check_outputs, Output, WriteError};
 use crate::model::{Model, NamedAngle};
+use crate::pipeline::ergonomics::{ScoreSample, TimeAtLevel};
 use crate::pipeline::loads::{L5S1Outputs, MissingOutput};
-use crate::pipeline::monitor::{Alert, Limits, Phase};
+use crate::pipeline::monitor::{Alert, Limits, Phase, Quantity};
+use crate::scores::niosh::{End, EndResult};
 
-/// The files an analysis writes into its folder (the plot's last).
-pub const FILES: [&str; 8] = [
+/// The files an analysis writes into its folder (the plots last).
+pub const FILES: [&str; 11] = [
     "angles.csv",
     "joints.csv",
     "loads.csv",
@@ -40,8 +44,14 @@ pub const FILES: [&str; 8] = [
     "joints.mot",
     "loads.sto",
     "lifts.csv",
+    "scores.csv",
+    "action_levels.csv",
     "l5s1.png",
+    "scores.png",
 ];
+
+/// The plots among [`FILES`].
+const PLOTS: [&str; 2] = ["l5s1.png", "scores.png"];
 
 /// Refuses an analysis into `dir` where one of its [`FILES`] is one of `inputs` (the
 /// session, the configuration, the model file; through any name). Call it before
@@ -205,8 +215,9 @@ fn scratch(path: &Path) -> Result<File, OutputError> {
 enum Message {
     Rows(Vec<Row>),
     Alerts(Vec<Alert>),
-    /// The end, with the lifts.
-    Finish(Vec<Lift>),
+    Scores(Vec<ScoreSample>),
+    /// The end, with the lifts and the time at each action level.
+    Finish(Vec<Lift>, TimeAtLevel),
 }
 
 /// Everything the writing thread writes.
@@ -222,9 +233,11 @@ struct Files {
     joints: Table,
     loads: Table,
     alerts: Table,
+    scores: Table,
     mot: Storage,
     sto: Storage,
-    plot: Option<(Plot, Decimator, AlertSpans)>,
+    /// The plots: the L5/S1 series, the alerts, and the RULA and REBA series.
+    plot: Option<(Plot, Decimator, AlertSpans, Decimator)>,
 }
 
 impl Files {
@@ -259,7 +272,7 @@ impl Files {
             })?;
             self.mot.row(|w| opensim::joint_angles_row(w, t, angles))?;
             self.sto.row(|w| opensim::joint_loads_row(w, r, t0))?;
-            if let Some((_, series, _)) = &mut self.plot {
+            if let Some((_, series, _, _)) = &mut self.plot {
                 series.push(t, [r.named[m[0]], r.named[m[1]], r.named[m[2]], r.compression_n]);
             }
         }
@@ -280,24 +293,63 @@ impl Files {
                 } else {
                     t.text("");
                 }
-                t.num(e.peak, 1).num(e.impulse, 1);
+                // A lift beyond the NIOSH equation's range has an infinite index.
+                if e.peak.is_finite() {
+                    t.num(e.peak, 2);
+                } else {
+                    t.text("inf");
+                }
+                t.num(e.impulse, 1);
                 t.end_row()
             })?;
-            if let Some((_, _, spans)) = &mut self.plot {
+            if let Some((_, _, spans, _)) = &mut self.plot {
                 spans.push(e);
             }
         }
         Ok(())
     }
 
+    fn scores(&mut self, samples: &[ScoreSample]) -> Result<(), OutputError> {
+        let score = |v: Option<u8>| v.map_or(String::new(), |v| v.to_string());
+        for s in samples {
+            let t = self.secs(s.time_ns);
+            let (r, b) = (&s.rula, &s.reba);
+            self.scores.io(|w| {
+                w.num(t, 3).int(s.sequence);
+                for v in [r.grand, r.action_level, b.reba, b.risk.map(|x| x.action_level())] {
+                    w.text(&score(v));
+                }
+                w.num(s.trunk_flexion_deg, 1);
+                for v in [
+                    r.arms[0].upper_arm,
+                    r.arms[1].upper_arm,
+                    r.arms[0].lower_arm,
+                    r.arms[1].lower_arm,
+                ]
+                .into_iter()
+                .chain([r.arms[0].wrist, r.arms[1].wrist, r.neck, r.trunk, r.legs])
+                .chain([b.trunk, b.neck, b.legs, b.arms[0].upper_arm, b.arms[1].upper_arm])
+                {
+                    w.text(&score(v));
+                }
+                w.int(u64::from(r.muscle_use))
+                    .int(u64::from(r.force_load))
+                    .int(u64::from(b.load_force))
+                    .int(u64::from(b.activity));
+                w.end_row()
+            })?;
+            if let Some((_, _, _, series)) = &mut self.plot {
+                let v = |x: Option<u8>| x.map_or(f64::NAN, f64::from);
+                series.push(t, [v(r.grand), v(b.reba), f64::NAN, f64::NAN]);
+            }
+        }
+        Ok(())
+    }
+
     /// Completes every file, draws the plot and renames them all into place.
-    fn close(self, lifts: &[Lift]) -> Result<(), OutputError> {
+    fn close(self, lifts: &[Lift], time_at_level: &TimeAtLevel) -> Result<(), OutputError> {
         let secs = |t| self.secs(t);
-        let mut table = Table::create(
-            self.dir.join("lifts.csv"),
-            b',',
-            "lift,start_s,end_s,peak_extension_nm,peak_lateral_flexion_nm,peak_twist_nm,peak_compression_n",
-        )?;
+        let mut table = Table::create(self.dir.join("lifts.csv"), b',', LIFTS_HEADER)?;
         for (i, l) in lifts.iter().enumerate() {
             table.io(|t| {
                 t.int(i as u64 + 1)
@@ -307,7 +359,65 @@ impl Files {
                     .num(l.peaks[1], 1)
                     .num(l.peaks[2], 1)
                     .num(l.peaks[3], 0);
+                match &l.niosh {
+                    None => (0..LIFTS_NIOSH_COLUMNS).for_each(|_| _ = t.text("")),
+                    Some(n) => {
+                        t.num(n.load_kg, 2).num(n.frequency_per_min, 2).num(n.result.d, 1);
+                        for (g, e) in [
+                            (&n.origin, &n.result.origin),
+                            (&n.destination, &n.result.destination),
+                        ] {
+                            t.num(g.h_m * 100.0, 1).num(g.v_m * 100.0, 1).num(g.a_deg, 1);
+                            niosh_end(t, e);
+                        }
+                        match n.lifting_index() {
+                            Some(li) => t.num(li, 3),
+                            None => t.text(""),
+                        };
+                        t.text(match n.result.governing {
+                            End::Origin => "origin",
+                            End::Destination => "destination",
+                        });
+                        t.text(&niosh_flags(
+                            n.result.origin.flags.0,
+                            n.result.destination.flags.0,
+                        ));
+                    }
+                }
                 t.end_row()
+            })?;
+        }
+        let mut levels = Table::create(
+            self.dir.join("action_levels.csv"),
+            b',',
+            "method,action_level,seconds,share",
+        )?;
+        let t = time_at_level;
+        let total = |v: &[f64], nm: f64| v.iter().sum::<f64>() + nm;
+        let (rula_total, reba_total) = (
+            total(&t.rula_s, t.rula_not_measured_s),
+            total(&t.reba_s, t.reba_not_measured_s),
+        );
+        let rows = (1..=4)
+            .map(|l| ("rula", l.to_string(), t.rula_s[l - 1], rula_total))
+            .chain([(
+                "rula",
+                "not_measured".to_string(),
+                t.rula_not_measured_s,
+                rula_total,
+            )])
+            .chain((0..=4).map(|l| ("reba", l.to_string(), t.reba_s[l], reba_total)))
+            .chain([(
+                "reba",
+                "not_measured".to_string(),
+                t.reba_not_measured_s,
+                reba_total,
+            )]);
+        for (method, level, seconds, total) in rows {
+            levels.io(|w| {
+                w.text(method).text(&level).num(seconds, 2);
+                w.num(if total > 0.0 { seconds / total } else { 0.0 }, 4);
+                w.end_row()
             })?;
         }
         let mut done = vec![
@@ -315,6 +425,8 @@ impl Files {
             self.joints.close()?,
             self.loads.close()?,
             self.alerts.close()?,
+            self.scores.close()?,
+            levels.close()?,
         ];
         let angle_names: Vec<&str> = self.angles.iter().map(|a| a.name.as_str()).collect();
         done.push(
@@ -324,7 +436,11 @@ impl Files {
         let out_names: Vec<&str> = self.out_names.iter().map(String::as_str).collect();
         done.push(self.sto.close(|n| opensim::joint_loads_header(n, &out_names))?);
         done.push(table.close()?);
-        if let Some((plot, series, spans)) = &self.plot {
+        if let Some((plot, series, spans, scores)) = &self.plot {
+            let named = |png: &Output, e: PlotError| PlotError {
+                path: png.target().display().to_string(),
+                ..e
+            };
             let png = create(&self.dir.join("l5s1.png"))?;
             l5s1_png(
                 png.temp_path(),
@@ -334,10 +450,19 @@ impl Files {
                 self.t0_ns,
                 &plot.limits,
             )
-            .map_err(|e| PlotError {
-                path: png.target().display().to_string(),
-                ..e
-            })?;
+            .map_err(|e| named(&png, e))?;
+            done.push(png);
+            let png = create(&self.dir.join("scores.png"))?;
+            quantities_png(
+                png.temp_path(),
+                &format!("{}: RULA and REBA", plot.title),
+                &[Quantity::Rula, Quantity::Reba],
+                &scores.series(),
+                spans.spans(),
+                self.t0_ns,
+                &plot.limits,
+            )
+            .map_err(|e| named(&png, e))?;
             done.push(png);
         }
         for out in done {
@@ -345,7 +470,9 @@ impl Files {
         }
         if self.plot.is_none() {
             // No stale plot of an earlier analysis beside these tables.
-            let _ = std::fs::remove_file(self.dir.join("l5s1.png"));
+            for png in PLOTS {
+                let _ = std::fs::remove_file(self.dir.join(png));
+            }
         }
         Ok(())
     }
@@ -405,6 +532,7 @@ impl Writer {
                 b',',
                 "phase,quantity,severity,level,start_s,end_s,peak,impulse",
             )?,
+            scores: Table::create(dir.join("scores.csv"), b',', SCORES_HEADER)?,
             mot: Storage::create(
                 dir.join("joints.mot"),
                 &opensim::joint_angles_header(0, &angle_names),
@@ -413,7 +541,14 @@ impl Writer {
                 dir.join("loads.sto"),
                 &opensim::joint_loads_header(0, &out_names.iter().map(String::as_str).collect::<Vec<_>>()),
             )?,
-            plot: plot.map(|p| (p, Decimator::default(), AlertSpans::default())),
+            plot: plot.map(|p| {
+                (
+                    p,
+                    Decimator::default(),
+                    AlertSpans::default(),
+                    Decimator::default(),
+                )
+            }),
             out_names,
         };
         let (tx, rx) = sync_channel(IN_FLIGHT);
@@ -448,14 +583,15 @@ impl Writer {
         }
     }
 
-    /// Writes the rows still held, `lifts.csv` of `lifts`, completes the OpenSim files
-    /// and draws the plot. Returns the time the writing thread was busy, s.
-    pub fn finish(mut self, lifts: &[Lift]) -> Result<f64, OutputError> {
+    /// Writes the rows still held, `lifts.csv` of `lifts`, `action_levels.csv` of
+    /// `time_at_level`, completes the OpenSim files and draws the plots. Returns the
+    /// time the writing thread was busy, s.
+    pub fn finish(mut self, lifts: &[Lift], time_at_level: &TimeAtLevel) -> Result<f64, OutputError> {
         if !self.rows.is_empty() {
             let rows = std::mem::take(&mut self.rows);
             self.send(Message::Rows(rows))?;
         }
-        self.send(Message::Finish(lifts.to_vec()))?;
+        self.send(Message::Finish(lifts.to_vec(), *time_at_level))?;
         self.tx = None;
         self.join()
     }
@@ -470,8 +606,9 @@ fn write_all(mut files: Files, rx: Receiver<Message>) -> Result<f64, OutputError
         match message {
             Message::Rows(rows) => files.rows(&rows)?,
             Message::Alerts(alerts) => files.alerts(&alerts)?,
-            Message::Finish(lifts) => {
-                files.close(&lifts)?;
+            Message::Scores(scores) => files.scores(&scores)?,
+            Message::Finish(lifts, levels) => {
+                files.close(&lifts, &levels)?;
                 return Ok(busy + started.elapsed().as_secs_f64());
             }
         }
@@ -500,4 +637,69 @@ impl Sink for Writer {
         }
         self.send(Message::Alerts(alerts.to_vec()))
     }
+
+    fn scores(&mut self, scores: &[ScoreSample]) -> Result<(), OutputError> {
+        if scores.is_empty() {
+            return Ok(());
+        }
+        self.send(Message::Scores(scores.to_vec()))
+    }
+}
+
+/// `lifts.csv`: the peaks of every lift, then the NIOSH equation of a lift with a hand
+/// load (empty without one): load, F, D, each end's H, V, A (cm, degrees), multipliers,
+/// RWL (kg) and LI, the governing LI (empty beyond the equation's range), the governing
+/// end and the flags (`origin:H>63` ...).
+const LIFTS_HEADER: &str = "lift,start_s,end_s,peak_extension_nm,peak_lateral_flexion_nm,peak_twist_nm,peak_compression_n,\
+load_kg,frequency_per_min,travel_cm,\
+origin_h_cm,origin_v_cm,origin_a_deg,origin_hm,origin_vm,origin_dm,origin_am,origin_fm,origin_cm,origin_rwl_kg,origin_li,\
+destination_h_cm,destination_v_cm,destination_a_deg,destination_hm,destination_vm,destination_dm,destination_am,destination_fm,destination_cm,destination_rwl_kg,destination_li,\
+lifting_index,governing,niosh_flags";
+
+/// Columns of [`LIFTS_HEADER`] after the peaks.
+const LIFTS_NIOSH_COLUMNS: usize = 3 + 2 * 11 + 3;
+
+/// `scores.csv`: RULA and REBA with their action levels, the trunk's flexion against
+/// the upright, the part scores and the adjustments (empty: not measured).
+const SCORES_HEADER: &str = "time_s,sequence,rula,rula_action_level,reba,reba_action_level,trunk_flexion_deg,\
+rula_upper_arm_right,rula_upper_arm_left,rula_lower_arm_right,rula_lower_arm_left,rula_wrist_right,rula_wrist_left,\
+rula_neck,rula_trunk,rula_legs,reba_trunk,reba_neck,reba_legs,reba_upper_arm_right,reba_upper_arm_left,\
+rula_muscle_use,rula_force_load,reba_load_force,reba_activity";
+
+/// One end's multipliers, RWL and LI (empty beyond the range).
+fn niosh_end(t: &mut TableWriter<Output>, e: &EndResult) {
+    let m = &e.multipliers;
+    for v in [m.hm, m.vm, m.dm, m.am, m.fm, m.cm] {
+        t.num(v, 3);
+    }
+    t.num(e.rwl, 2);
+    match e.li {
+        Some(li) => t.num(li, 3),
+        None => t.text(""),
+    };
+}
+
+/// The NIOSH flags of both ends as text: `origin:H<25 destination:H>63`.
+fn niosh_flags(origin: u16, destination: u16) -> String {
+    use crate::scores::niosh::Flags;
+    const NAMES: [(u16, &str); 8] = [
+        (Flags::H_RAISED, "H<25"),
+        (Flags::H_BEYOND, "H>63"),
+        (Flags::V_BEYOND, "V>175"),
+        (Flags::D_RAISED, "D<25"),
+        (Flags::D_BEYOND, "D>175"),
+        (Flags::A_BEYOND, "A>135"),
+        (Flags::F_RAISED, "F<0.2"),
+        (Flags::F_BEYOND, "F>max"),
+    ];
+    let mut out = Vec::new();
+    for (end, bits) in [("origin", origin), ("destination", destination)] {
+        out.extend(
+            NAMES
+                .iter()
+                .filter(|(b, _)| bits & b != 0)
+                .map(|(_, n)| format!("{end}:{n}")),
+        );
+    }
+    out.join(" ")
 }

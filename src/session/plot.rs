@@ -18,7 +18,7 @@ use crate::pipeline::monitor::{Alert, Limits, Phase, Quantity, Severity};
 pub const SIZE: (u32, u32) = (1600, 1400);
 
 /// The time series to plot: seconds from the first row and, per
-/// [`Quantity::ALL`], the values (N m, N).
+/// [`Quantity::L5S1`], the values (N m, N).
 pub struct Series {
     pub time_s: Vec<f64>,
     pub values: [Vec<f64>; 4],
@@ -99,7 +99,7 @@ impl Default for Decimator {
 }
 
 impl Decimator {
-    /// A sample at `t` (s) of the quantities of [`Quantity::ALL`]; non-finite values
+    /// A sample at `t` (s) of the quantities of [`Quantity::L5S1`]; non-finite values
     /// are left out.
     pub fn push(&mut self, t: f64, values: [f64; 4]) {
         let bucket = Bucket::new(t, values);
@@ -280,11 +280,26 @@ pub fn envelope(t: &[f64], v: &[f64], columns: usize) -> Vec<(f64, f64)> {
     out
 }
 
-/// Draws `series` with `alerts` (times in s from the series' start, `t0_ns` the
-/// sensor time of that start) and the alert levels of `limits` into a PNG at `path`.
+/// Draws `series` of the L5/S1 quantities with `alerts` and the levels of `limits`
+/// ([`quantities_png`]).
 pub fn l5s1_png(
     path: &Path,
     title: &str,
+    series: &Series,
+    alerts: &[Alert],
+    t0_ns: u64,
+    limits: &Limits,
+) -> Result<(), PlotError> {
+    quantities_png(path, title, &Quantity::L5S1, series, alerts, t0_ns, limits)
+}
+
+/// Draws `series` (its values `k` are `quantities[k]`'s) with `alerts` (times in s from
+/// the series' start, `t0_ns` the sensor time of that start) and the alert levels of
+/// `limits` into a PNG at `path`, one panel per quantity.
+pub fn quantities_png(
+    path: &Path,
+    title: &str,
+    quantities: &[Quantity],
     series: &Series,
     alerts: &[Alert],
     t0_ns: u64,
@@ -297,11 +312,13 @@ pub fn l5s1_png(
     };
     let t_end = series.time_s.last().copied().unwrap_or(0.0).max(1e-3);
     let secs = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let n = quantities.len().clamp(1, 4);
+    let size = (SIZE.0, SIZE.1 * n as u32 / 4);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let root = root.titled(title, (FONT, 26)).map_err(|e| err(&e))?;
-    let panels = root.split_evenly((4, 1));
-    for (k, (q, area)) in Quantity::ALL.iter().zip(panels.iter()).enumerate() {
+    let panels = root.split_evenly((n, 1));
+    for (k, (q, area)) in quantities.iter().zip(panels.iter()).enumerate() {
         let v = &series.values[k];
         let levels = limits.levels(*q);
         let two_sided = matches!(q, Quantity::LateralFlexion | Quantity::Twist);
@@ -319,12 +336,7 @@ pub fn l5s1_png(
         let (lo, hi) = (lo.max(-PLOT_LIMIT), hi.min(PLOT_LIMIT));
         let pad = ((hi - lo) * 0.05).max(1.0);
         let (lo, hi) = (lo - pad, hi + pad);
-        let name = match q {
-            Quantity::Extension => "L5/S1 extension moment",
-            Quantity::LateralFlexion => "L5/S1 lateral flexion moment",
-            Quantity::Twist => "L5/S1 twist moment",
-            Quantity::Compression => "L5/S1 compression",
-        };
+        let name = q.title();
         let mut chart = ChartBuilder::on(area)
             .margin(12)
             .caption(name, (FONT, 20))
@@ -335,7 +347,7 @@ pub fn l5s1_png(
         chart
             .configure_mesh()
             .x_desc("time (s)")
-            .y_desc(q.unit())
+            .y_desc(if q.unit().is_empty() { "score" } else { q.unit() })
             .label_style((FONT, 15))
             .axis_desc_style((FONT, 16))
             .light_line_style(RGBColor(235, 235, 235))
