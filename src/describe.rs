@@ -25,8 +25,12 @@ pub fn describe_alert(a: &AlertEvent) -> String {
             "subject {subject}: {severity} lifting index {:.2} above {:.1} for the lift at {t0:.3} s",
             a.peak, a.level
         ),
+        (Quantity::LiftingIndex, _) if !a.peak.is_finite() => format!(
+            "subject {subject}: {severity} lift beyond the NIOSH equation's range ended after {:.2} s",
+            a.duration_s
+        ),
         (Quantity::LiftingIndex, _) => format!(
-            "subject {subject}: {severity} lifting index {:.2} lift ended after {:.2} s",
+            "subject {subject}: {severity} lift with lifting index {:.2} ended after {:.2} s",
             a.peak, a.duration_s
         ),
         (Quantity::Rula | Quantity::Reba, 1) => format!(

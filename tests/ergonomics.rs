@@ -5,6 +5,14 @@
 
 mod common;
 
+use std::process::Stdio;
+use std::time::Duration;
+
+use common::procs::{
+    ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Prefix, Proc,
+};
+use ergostream_proto::{ScoreFrame, NOT_MEASURED};
+
 use ergostream::dynamics::{forward_kinematics, Data, Pose};
 use ergostream::ingest::FrameCheck;
 use ergostream::model::layout::SensorLayout;
@@ -389,4 +397,104 @@ fn parts_without_sensors_are_not_scored() {
         t.reba_not_measured_s > 2.0 && t.reba_s.iter().all(|&s| s == 0.0),
         "{t:?}"
     );
+}
+
+#[test]
+fn the_service_publishes_each_lift_and_the_scores_on_their_topics() {
+    let prefix = Prefix::new("ergonomics");
+    let (mut run, run_log) = start_service(&prefix, 6);
+    let collect = |topic: &str, count: &str| {
+        let mut args = vec!["subscribe", topic, "--subject", "6", "--format", "jsonl"];
+        if !count.is_empty() {
+            args.extend(["--count", count]);
+        }
+        spawn_collecting(&mut ergostream(&prefix, &args))
+    };
+    let (mut lifts, lifts_out, lifts_err) = collect("lifts", "1");
+    // At `--speed 2` the 700 frames span 3.5 s of sensor time: about 30 score samples
+    // after the calibration.
+    let (mut scores, scores_out, scores_err) = collect("scores", "20");
+    let (alerts, alerts_out, alerts_err) = collect("alerts", "");
+    wait_for("subscribers", Duration::from_secs(20), || {
+        subscribed(&lifts_err) && subscribed(&scores_err) && subscribed(&alerts_err)
+    });
+    let args = [
+        "simulate",
+        "--first-subject",
+        "6",
+        "--task",
+        "squat-symmetric-close",
+        "--noise",
+        "none",
+        "--count",
+        "700",
+        "--speed",
+        "2",
+    ];
+    let mut sim = Proc(ergostream(&prefix, &args).stderr(Stdio::null()).spawn().unwrap());
+    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    assert!(wait_exit(&mut lifts, Duration::from_secs(20)).success());
+    assert!(wait_exit(&mut scores, Duration::from_secs(20)).success());
+
+    // JSON: NaN (the LI beyond the range) is written as null.
+    let lift: serde_json::Value = serde_json::from_str(&lifts_out.lock().unwrap()[0]).unwrap();
+    let num = |path: &[&str]| path.iter().fold(&lift, |v, k| &v[*k]).as_f64();
+    assert_eq!((num(&["subject_id"]), num(&["load_kg"])), (Some(6.0), Some(10.0)));
+    // The in-process figures of this task (noise-free): origin H 3.0 cm, V 22.9 cm;
+    // destination 67 cm in front, beyond the equation's range (HM 0, LI null).
+    let (h, v, li) = (
+        num(&["origin", "h_cm"]).unwrap(),
+        num(&["origin", "v_cm"]).unwrap(),
+        num(&["origin", "li"]).unwrap(),
+    );
+    assert!(
+        (h - 3.0).abs() < 0.5 && (v - 22.9).abs() < 0.5 && li > 0.5 && li < 1.2,
+        "{lift}"
+    );
+    assert_eq!(num(&["destination", "hm"]), Some(0.0));
+    assert!(lift["destination"]["li"].is_null(), "{lift}");
+    let flags = lift["flags"].as_u64().unwrap() as u32;
+    assert_eq!(
+        flags >> 16 & ergostream_proto::niosh_flags::H_BEYOND,
+        ergostream_proto::niosh_flags::H_BEYOND
+    );
+
+    let scores: Vec<ScoreFrame> = scores_out
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(scores.len(), 20);
+    for w in scores.windows(2) {
+        assert_eq!(
+            w[1].estimate_time_ns - w[0].estimate_time_ns,
+            100_000_000,
+            "10 Hz"
+        );
+    }
+    assert!(scores
+        .iter()
+        .all(|s| (1..=7).contains(&s.rula) && (1..=15).contains(&s.reba)));
+    assert!(scores
+        .iter()
+        .all(|s| s.rula_neck != NOT_MEASURED && s.reba_legs != NOT_MEASURED));
+    // The lift's index alert, start and end, on the alerts topic.
+    wait_for("the lifting index alerts", Duration::from_secs(10), || {
+        alerts_out
+            .lock()
+            .unwrap()
+            .iter()
+            // The peak of a lift beyond the range is infinite: JSON null.
+            .filter(|l| serde_json::from_str::<serde_json::Value>(l).is_ok_and(|a| a["quantity"] == 4))
+            .count()
+            >= 4
+    });
+    drop(alerts);
+    sigterm(&run);
+    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
+    let log = run_log.lock().unwrap().join("\n");
+    assert!(log.contains("1 lifts scored"), "{log}");
+    assert!(log.contains("lift of 10.0 kg"), "{log}");
+    assert!(log.contains("beyond the NIOSH equation's range"), "{log}");
 }
