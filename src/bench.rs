@@ -134,7 +134,7 @@ fn start(exe: &Path, prefix: &str, args: &[&str]) -> Result<Started, BenchError>
 }
 
 /// User + system CPU time of `pid`, s; 0 once it is gone.
-fn cpu_of(pid: u32) -> f64 {
+pub fn cpu_of(pid: u32) -> f64 {
     let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
         return 0.0;
     };
@@ -148,7 +148,7 @@ fn cpu_of(pid: u32) -> f64 {
 }
 
 /// Peak resident memory of `pid` (`self` for this process), MB; 0 once it is gone.
-fn peak_rss_mb(pid: &str) -> f64 {
+pub fn peak_rss_mb(pid: &str) -> f64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
         .ok()
         .and_then(|s| {
@@ -173,41 +173,63 @@ fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) -> Re
 /// Latencies up to this are counted in 1 µs bins; longer ones in the last bin.
 const LATENCY_BINS_US: usize = 1_000_000;
 
-/// What the loads subscriber saw.
-struct Received {
-    frames: u64,
-    /// Count per latency in µs (IMU frame sent → loads received).
-    latency_us: Vec<u32>,
-    max_ns: u64,
+/// Latencies counted in 1 µs bins (frame timestamp → receipt, one clock).
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    pub frames: u64,
+    bins_us: Vec<u32>,
+    pub max_ns: u64,
 }
 
-impl Received {
-    fn new() -> Self {
-        Received {
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        LatencyHistogram {
             frames: 0,
-            latency_us: vec![0; LATENCY_BINS_US + 1],
+            bins_us: vec![0; LATENCY_BINS_US + 1],
             max_ns: 0,
         }
     }
+}
 
-    fn add(&mut self, loads: &LoadFrame) {
-        let ns = monotonic_ns().saturating_sub(loads.timestamp_ns);
+impl LatencyHistogram {
+    pub fn add_ns(&mut self, ns: u64) {
         self.frames += 1;
         self.max_ns = self.max_ns.max(ns);
-        self.latency_us[((ns / 1000) as usize).min(LATENCY_BINS_US)] += 1;
+        self.bins_us[((ns / 1000) as usize).min(LATENCY_BINS_US)] += 1;
     }
 
     /// The latency below which share `p` of the frames were, µs.
-    fn percentile_us(&self, p: f64) -> f64 {
+    pub fn percentile_us(&self, p: f64) -> f64 {
         let target = (self.frames as f64 * p).ceil().max(1.0) as u64;
         let mut seen = 0u64;
-        for (us, &n) in self.latency_us.iter().enumerate() {
+        for (us, &n) in self.bins_us.iter().enumerate() {
             seen += u64::from(n);
             if seen >= target {
                 return us as f64;
             }
         }
         0.0
+    }
+}
+
+/// What the loads subscriber saw.
+struct Received {
+    frames: u64,
+    latency: LatencyHistogram,
+}
+
+impl Received {
+    fn new() -> Self {
+        Received {
+            frames: 0,
+            latency: LatencyHistogram::default(),
+        }
+    }
+
+    fn add(&mut self, loads: &LoadFrame) {
+        self.frames += 1;
+        self.latency
+            .add_ns(monotonic_ns().saturating_sub(loads.timestamp_ns));
     }
 }
 
@@ -469,9 +491,9 @@ pub fn run(config: &BenchConfig, mut row: impl FnMut(&BenchRow)) -> Result<Vec<B
             generator_us,
             service_us: per(service_cpu),
             subscriber_us: per(own_cpu),
-            latency_p50_us: received.percentile_us(0.5),
-            latency_p99_us: received.percentile_us(0.99),
-            latency_max_us: received.max_ns as f64 * 1e-3,
+            latency_p50_us: received.latency.percentile_us(0.5),
+            latency_p99_us: received.latency.percentile_us(0.99),
+            latency_max_us: received.latency.max_ns as f64 * 1e-3,
             generator_mb,
             service_mb,
             subscriber_mb: peak_rss_mb("self"),

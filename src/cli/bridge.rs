@@ -1,6 +1,7 @@
 //! `ergostream bridge`: vendor live streams onto the services.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{bail, Context, Result};
@@ -8,6 +9,7 @@ use clap::{Args, Subcommand, ValueEnum};
 
 use super::IpcArgs;
 use ergostream::bridge::mvn::{self, DataChoice, MvnConfig, Subjects};
+use ergostream::bridge::zenoh::{self, ZenohBridgeConfig};
 
 #[derive(Debug, Subcommand)]
 pub enum BridgeCommand {
@@ -15,6 +17,20 @@ pub enum BridgeCommand {
     /// (type 02) orientations published as IMU frames; counters as one JSON line on
     /// stdout at exit (SIGINT/SIGTERM).
     Mvn(MvnArgs),
+    /// Our topics between hosts over Zenoh (`ergostream/<site>/<subject>/<topic>`): the
+    /// configured topics exported from this host's services and imported into them (see
+    /// deploy/README.md); counters as one JSON line on stdout at exit (SIGINT/SIGTERM).
+    Zenoh(ZenohArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ZenohArgs {
+    /// The bridge's configuration (TOML: site, endpoints, topics, local services,
+    /// authentication; see deploy/zenoh-bridge.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -121,6 +137,7 @@ fn catch_termination() -> Result<()> {
 pub fn run(command: &BridgeCommand) -> Result<()> {
     match command {
         BridgeCommand::Mvn(args) => run_mvn(args),
+        BridgeCommand::Zenoh(args) => run_zenoh(args),
     }
 }
 
@@ -139,6 +156,25 @@ fn run_mvn(args: &MvnArgs) -> Result<()> {
     catch_termination()?;
     let summary = mvn::run(&config, &settings, &STOP, |addr| {
         eprintln!("ergostream bridge mvn: listening on udp {addr} (Ctrl-C to stop)");
+    })?;
+    println!("{}", serde_json::to_string(&summary)?);
+    Ok(())
+}
+
+fn run_zenoh(args: &ZenohArgs) -> Result<()> {
+    let config = ZenohBridgeConfig::load(&args.config)?;
+    let mut settings = args.ipc.settings()?;
+    settings.handle_signals = false;
+    catch_termination()?;
+    let names = |t: &[ergostream_proto::Topic]| t.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ");
+    let summary = zenoh::run(&config, &settings, &STOP, |zid| {
+        eprintln!(
+            "ergostream bridge zenoh: site {}, Zenoh id {zid}, exporting [{}], importing [{}]{} (Ctrl-C to stop)",
+            config.site,
+            names(&config.export),
+            names(&config.import),
+            if config.authenticated { ", peers authenticated" } else { ", loopback only" },
+        );
     })?;
     println!("{}", serde_json::to_string(&summary)?);
     Ok(())

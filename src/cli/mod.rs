@@ -84,7 +84,8 @@ pub enum Command {
         #[command(subcommand)]
         command: bench::BenchCommand,
     },
-    /// Vendor live streams published as IMU frames (Xsens MVN over UDP).
+    /// Vendor live streams published as IMU frames (Xsens MVN over UDP), and our topics
+    /// between hosts (Zenoh).
     Bridge {
         #[command(subcommand)]
         command: bridge::BridgeCommand,
