@@ -245,10 +245,11 @@ fn import_topic(shared: &Shared<'_>, topic: Topic) -> Result<ImportCounts, Zenoh
 /// One subject's key on the sending side.
 struct KeyPublisher {
     key: String,
+    /// Before the publisher: dropped first.
+    _listener: ::zenoh::matching::MatchingListener<()>,
     publisher: Publisher<'static>,
     /// Whether a remote subscriber matches the key (kept by Zenoh's matching listener).
     matching: Arc<AtomicBool>,
-    _listener: ::zenoh::matching::MatchingListener<()>,
     hop: u64,
     last_sequence: Option<u64>,
 }
@@ -362,20 +363,21 @@ impl<'a, T: Wire> Outgoing<'a, T> {
 /// without a receiver changes.
 struct ExportStatus {
     next: Instant,
-    unmatched: usize,
+    /// Keys without a receiver at the last look (`None` before the first).
+    unmatched: Option<usize>,
 }
 
 impl ExportStatus {
     fn new() -> Self {
         ExportStatus {
             next: Instant::now() + STATUS_EVERY,
-            unmatched: 0,
+            unmatched: None,
         }
     }
 
     fn tick<T: Wire>(&mut self, out: &Outgoing<'_, T>) {
         let unmatched = out.unmatched();
-        if unmatched != self.unmatched {
+        if Some(unmatched) != self.unmatched {
             if unmatched > 0 {
                 tracing::warn!(
                     "{} out: {unmatched} of {} subjects have no receiver; their frames are not delivered",
@@ -384,12 +386,12 @@ impl ExportStatus {
                 );
             } else {
                 tracing::info!(
-                    "{} out: every subject has a receiver again ({} frames undelivered so far)",
+                    "{} out: every subject has a receiver ({} frames undelivered so far)",
                     T::TOPIC.name(),
                     out.counts.undelivered
                 );
             }
-            self.unmatched = unmatched;
+            self.unmatched = Some(unmatched);
         }
         if Instant::now() >= self.next {
             self.next += STATUS_EVERY;
