@@ -741,10 +741,11 @@ fn a_restarted_centre_loses_only_the_outage() {
         );
         assert_eq!(s.received + s.holes[0].1, s.last + 1, "subject {subject}");
     }
-    // Frames put while the centre was away are the ones missing; a frame or two per
-    // subject may be on the wire when the centre dies or before its subscription is
-    // known at the gateway.
-    let slack = 2 * r.subjects.len() as u64;
+    // Frames put while the centre was away are the ones missing, and those the killed
+    // bridge had taken from the link but not yet published, or that were on the wire:
+    // up to 50 ms of the stream (5 frames per subject; measured 0.5 in a release build,
+    // 3.5 in a debug build beside a compiler).
+    let slack = 5 * r.subjects.len() as u64;
     assert!(
         missing.abs_diff(undelivered) <= slack,
         "missing {missing}, undelivered {undelivered}"

@@ -478,7 +478,7 @@ fn export<T: Wire>(shared: &Shared<'_>) -> Result<ExportCounts, ZenohBridgeError
 /// The local side of an imported topic.
 enum Sink<T: Wire> {
     Gateway {
-        publisher: GatewayPublisher<T>,
+        publisher: Box<GatewayPublisher<T>>,
         batch: Vec<T>,
     },
     Subjects(AHashMap<u32, StreamPublisher<T>>),
@@ -584,7 +584,7 @@ fn import<T: Wire>(shared: &Shared<'_>) -> Result<ImportCounts, ZenohBridgeError
     let local = &shared.config.local;
     let mut sink = match local {
         Local::Gateway { name, .. } => Sink::Gateway {
-            publisher: GatewayPublisher::<T>::new(&node, T::TOPIC, name)?,
+            publisher: Box::new(GatewayPublisher::<T>::new(&node, T::TOPIC, name)?),
             batch: Vec::with_capacity(GATEWAY_MAX_SLICE),
         },
         Local::Subjects(subjects) => Sink::Subjects(
