@@ -35,7 +35,8 @@ use ::zenoh::sample::{Locality, Sample};
 use ::zenoh::{Session, Wait};
 use ahash::AHashMap;
 use ergostream_proto::{
-    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, Topic, TruthFrame,
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
+    Topic, TruthFrame,
 };
 use iceoryx2::prelude::*;
 
@@ -226,6 +227,8 @@ fn export_topic(shared: &Shared<'_>, topic: Topic) -> Result<ExportCounts, Zenoh
         Topic::Cumulative => export::<CumulativeLoad>(shared),
         Topic::HandLoad => export::<HandLoad>(shared),
         Topic::Control => export::<Control>(shared),
+        Topic::Scores => export::<ScoreFrame>(shared),
+        Topic::Lifts => export::<LiftEvent>(shared),
     }
 }
 
@@ -239,6 +242,8 @@ fn import_topic(shared: &Shared<'_>, topic: Topic) -> Result<ImportCounts, Zenoh
         Topic::Cumulative => import::<CumulativeLoad>(shared),
         Topic::HandLoad => import::<HandLoad>(shared),
         Topic::Control => import::<Control>(shared),
+        Topic::Scores => import::<ScoreFrame>(shared),
+        Topic::Lifts => import::<LiftEvent>(shared),
     }
 }
 

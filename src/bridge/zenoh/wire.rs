@@ -6,8 +6,8 @@ use std::fmt::Debug;
 
 use ::zenoh::bytes::Encoding;
 use ergostream_proto::{
-    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LoadFrame, Topic, TruthFrame,
-    FORMAT_VERSION,
+    AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
+    Topic, TruthFrame, FORMAT_VERSION,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -55,6 +55,10 @@ wire!(AlertEvent, Topic::Alerts);
 wire!(CumulativeLoad, Topic::Cumulative);
 wire!(HandLoad, Topic::HandLoad);
 wire!(Control, Topic::Control);
+// Scores come every `score_period_s` and lifts once per lift: their sequence names the
+// IMU frame, not a counter of theirs.
+wire!(ScoreFrame, Topic::Scores);
+wire!(LiftEvent, Topic::Lifts);
 
 /// The type's iceoryx2 name (`ergostream.ImuFrame.v1`).
 pub fn type_name<T: Wire>() -> &'static str {
