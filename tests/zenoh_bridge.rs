@@ -903,7 +903,10 @@ fn unauthenticated_and_mismatched_peers_are_refused() {
     drop(publisher);
     session.close().wait().unwrap();
     let log = centre.log();
-    assert!(log.contains("format=2") && log.contains("format=3"), "{log}");
+    assert!(
+        log.contains("format=2") && log.contains(&format!("format={}", ergostream_proto::FORMAT_VERSION)),
+        "{log}"
+    );
     assert_eq!(
         control.received.load(Ordering::Relaxed),
         before,

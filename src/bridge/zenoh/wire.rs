@@ -66,7 +66,7 @@ pub fn type_name<T: Wire>() -> &'static str {
     unsafe { <T as ZeroCopySend>::type_name() }
 }
 
-/// The encoding schema a frame of `T` carries: `ergostream.ImuFrame.v1;format=3`.
+/// The encoding schema a frame of `T` carries: `ergostream.ImuFrame.v1;format=4`.
 pub fn schema<T: Wire>() -> String {
     format!("{};format={FORMAT_VERSION}", type_name::<T>())
 }
