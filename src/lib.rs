@@ -5,7 +5,8 @@
 //! the suit) → [`simulate`] (IMU frames over [`ipc`]) → [`ingest`] (frame checks) →
 //! [`pipeline`] (stages: calibration, joint angles, filters, [`dynamics`], L5/S1 loads,
 //! monitor) → [`service`] (topics out). [`session`] records, replays, imports and
-//! analyses sessions with the same pipeline; [`evaluate`] runs simulator and pipeline
+//! analyses sessions with the same pipeline; [`dashboard`] shows the service's topics
+//! live in a browser; [`evaluate`] runs simulator and pipeline
 //! against the truth; [`bridge`] brings vendor live streams (Xsens MVN) onto the
 //! services; [`batch`] is inverse dynamics over CSV; [`files`] is how every
 //! command writes its outputs and bounds its inputs. The command line is a client of
@@ -30,6 +31,7 @@ pub mod batch;
 pub mod bench;
 pub mod bridge;
 pub mod clock;
+pub mod dashboard;
 pub mod describe;
 pub mod dynamics;
 pub mod evaluate;

@@ -3,6 +3,7 @@
 mod analyze;
 mod bench;
 mod bridge;
+mod dashboard;
 mod demo;
 mod dynamics;
 mod evaluate;
@@ -45,6 +46,9 @@ pub enum Command {
     },
     /// Batch inverse dynamics: joint states CSV in, joint loads CSV out.
     Dynamics(dynamics::DynamicsArgs),
+    /// The live view in the browser: an overview of every subject and a page per
+    /// subject, read from the service's topics.
+    Dashboard(dashboard::DashboardArgs),
     /// Live demo: simulator (the four paper tasks), service and a console view of the
     /// L5/S1 loads and alerts.
     Demo(demo::DemoArgs),
@@ -192,6 +196,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Model { command } => model::run(command),
         Command::Dynamics(args) => dynamics::run(&args),
+        Command::Dashboard(args) => dashboard::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Lift(args) => lift::run(&args),
         Command::Simulate(args) => simulate::run(&args),

@@ -1,0 +1,227 @@
+//! The live view in the browser: a process of its own that reads the service's topics
+//! (never writes them, unless control is allowed) and pushes what the pages show over
+//! WebSocket.
+//!
+//! Data flow: [`reader`] (iceoryx2 topics, polled) → [`state::Hub`] (one
+//! [`state::SubjectState`] per subject, buffers allocated once) → [`push`] (messages at
+//! the pages' rates: the overview a few times a second, one subject's page 25 times a
+//! second, with the stick figure from [`crate::dynamics::forward_kinematics`]; one
+//! bounded queue per browser that drops, and counts, what a slow browser cannot take)
+//! → [`server`] (axum: pages from `web/`, the WebSocket, control requests; token,
+//! host and origin checks, content-security policy).
+
+pub mod push;
+pub mod reader;
+pub mod server;
+pub mod state;
+
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use crate::ipc::{IpcError, IpcSettings};
+use crate::model::Model;
+use crate::pipeline::monitor::Limits;
+
+/// Most subjects one dashboard shows.
+pub const MAX_SUBJECTS: usize = 1024;
+/// Default listening address: loopback only.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
+
+/// Which subjects the dashboard shows, and where their topics are.
+#[derive(Debug, Clone)]
+pub struct Subjects {
+    /// Subject ids and their alert levels, in display order.
+    pub listed: Vec<(u32, Limits)>,
+    /// Read the outputs of this gateway instead of each subject's own topics.
+    pub gateway: Option<String>,
+    /// On a gateway, also show every subject that appears, with `default_limits`.
+    pub every_seen: bool,
+    pub default_limits: Limits,
+}
+
+/// How the dashboard serves.
+#[derive(Debug, Clone)]
+pub struct DashboardConfig {
+    pub listen: SocketAddr,
+    /// Required of every request when set (header, cookie or `?token=`).
+    pub token: Option<String>,
+    /// Whether the pages may ask the service to calibrate or change the hand load.
+    pub allow_control: bool,
+    pub subjects: Subjects,
+    /// Rates of the overview's and of a subject page's updates, Hz.
+    pub overview_hz: f64,
+    pub subject_hz: f64,
+    /// Messages queued per browser before the dashboard drops its updates.
+    pub client_queue: usize,
+    /// How often the topics are read.
+    pub poll: Duration,
+}
+
+impl DashboardConfig {
+    pub fn new(listen: SocketAddr, subjects: Subjects) -> Self {
+        DashboardConfig {
+            listen,
+            token: None,
+            allow_control: false,
+            subjects,
+            overview_hz: 5.0,
+            subject_hz: 25.0,
+            client_queue: 16,
+            poll: Duration::from_millis(20),
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), DashboardError> {
+        if !self.listen.ip().is_loopback() && self.token.as_deref().is_none_or(str::is_empty) {
+            return Err(DashboardError::TokenRequired(self.listen));
+        }
+        if let Some(t) = &self.token {
+            if t.len() < MIN_TOKEN || !t.bytes().all(|b| b.is_ascii_graphic()) {
+                return Err(DashboardError::BadToken);
+            }
+        }
+        let rate = |hz: f64| hz.is_finite() && (0.5..=100.0).contains(&hz);
+        if !rate(self.overview_hz) || !rate(self.subject_hz) {
+            return Err(DashboardError::Rate);
+        }
+        if self.subjects.listed.len() > MAX_SUBJECTS {
+            return Err(DashboardError::TooManySubjects(self.subjects.listed.len()));
+        }
+        if self.subjects.listed.is_empty() && !(self.subjects.gateway.is_some() && self.subjects.every_seen) {
+            return Err(DashboardError::NoSubjects);
+        }
+        Ok(())
+    }
+}
+
+/// Shortest token accepted, characters.
+pub const MIN_TOKEN: usize = 16;
+
+/// Why the dashboard did not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum DashboardError {
+    #[error(
+        "{0} is not a loopback address: anyone who can reach it could watch, so a token is required (--token or --token-file)"
+    )]
+    TokenRequired(SocketAddr),
+    #[error("the token must be at least {MIN_TOKEN} printable ASCII characters without spaces")]
+    BadToken,
+    #[error("update rates must be 0.5 to 100 Hz")]
+    Rate,
+    #[error("{0} subjects: at most {MAX_SUBJECTS}")]
+    TooManySubjects(usize),
+    #[error("no subjects to show (name them, or read a gateway and show every subject seen)")]
+    NoSubjects,
+    #[error("listening on {addr}")]
+    Listen {
+        addr: SocketAddr,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("serving")]
+    Serve(#[source] std::io::Error),
+    #[error("reading the service's topics")]
+    Ipc(#[from] IpcError),
+    #[error("the topic reader thread ended before it opened the topics")]
+    ReaderGone,
+}
+
+/// Binds `config.listen`; see [`serve_on`].
+pub async fn serve(
+    config: DashboardConfig,
+    model: Arc<Model>,
+    settings: IpcSettings,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    on_listening: impl FnOnce(SocketAddr),
+) -> Result<(), DashboardError> {
+    config.validate()?;
+    let listener = tokio::net::TcpListener::bind(config.listen)
+        .await
+        .map_err(|source| DashboardError::Listen {
+            addr: config.listen,
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(DashboardError::Serve)?;
+    serve_on(listener, config, model, settings, shutdown, on_listening, addr).await
+}
+
+/// Serves on `listener` until `shutdown` completes: opens the topics (an error if they
+/// cannot be opened), calls `on_listening` with the address, then answers requests.
+pub async fn serve_on(
+    listener: tokio::net::TcpListener,
+    mut config: DashboardConfig,
+    model: Arc<Model>,
+    settings: IpcSettings,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    on_listening: impl FnOnce(SocketAddr),
+    addr: SocketAddr,
+) -> Result<(), DashboardError> {
+    config.listen = addr;
+    config.validate()?;
+    let nv = model.nv();
+    let hub = {
+        let mut hub = state::Hub::default();
+        for &(id, limits) in &config.subjects.listed {
+            hub.add(id, limits, nv);
+        }
+        Arc::new(Mutex::new(hub))
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let (control_tx, control_rx) = std::sync::mpsc::channel();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let reader = {
+        let setup = reader::ReaderSetup {
+            settings,
+            subjects: config.subjects.clone(),
+            nv,
+            poll: config.poll,
+        };
+        let (hub, stop) = (hub.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name("dashboard-reader".into())
+            .spawn(move || reader::run(setup, hub, control_rx, stop, ready_tx))
+            .map_err(DashboardError::Serve)?
+    };
+    let opened = tokio::task::spawn_blocking(move || ready_rx.recv())
+        .await
+        .map_err(|_| DashboardError::ReaderGone)?;
+    match opened {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => {
+            let _ = reader.join();
+            return Err(e.into());
+        }
+        Err(_) => return Err(DashboardError::ReaderGone),
+    }
+    let clients = Arc::new(push::Clients::default());
+    let pusher = tokio::spawn(push::run(
+        push::Pusher::new(&config, model.clone()),
+        hub.clone(),
+        clients.clone(),
+        stop.clone(),
+    ));
+    let (closing_tx, closing) = tokio::sync::watch::channel(false);
+    let shutdown = async move {
+        shutdown.await;
+        let _ = closing_tx.send(true);
+    };
+    let app = server::router(server::AppState {
+        config: Arc::new(config),
+        hub,
+        clients,
+        model,
+        controls: Arc::new(Mutex::new(control_tx)),
+        closing,
+    });
+    on_listening(addr);
+    let served = axum::serve(listener, app)
+        .with_graceful_shutdown(shutdown)
+        .await
+        .map_err(DashboardError::Serve);
+    stop.store(true, Ordering::Relaxed);
+    let _ = pusher.await;
+    let _ = tokio::task::spawn_blocking(move || reader.join()).await;
+    served
+}
