@@ -139,6 +139,8 @@ pub struct AlertOut {
     pub level: f64,
     /// s from the subject's time base.
     pub start_s: f64,
+    /// The service's clock (estimate time), ns.
+    pub start_ns: u64,
     /// null while running.
     pub end_s: Option<f64>,
     pub peak: f64,
@@ -152,6 +154,7 @@ fn alert_out(s: &SubjectState, r: &AlertRow) -> AlertOut {
         severity: r.severity,
         level: r.level,
         start_s: s.seconds(r.start_ns),
+        start_ns: r.start_ns,
         end_s: (!r.running()).then(|| s.seconds(r.end_ns)),
         peak: r.peak,
         impulse: r.impulse,

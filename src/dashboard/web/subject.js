@@ -56,6 +56,7 @@
       tr.className = "sev" + a.severity + (a.end_s === null ? " running" : "");
       tr.dataset.key = k;
       tr.dataset.startS = String(a.start_s);
+      tr.dataset.startNs = String(a.start_ns);
       tr.dataset.shownMs = String(shownAt.get(k));
       const u = UNITS[a.quantity];
       const cells = [QUANTITIES[a.quantity], a.severity === 2 ? "critical" : "warning",
