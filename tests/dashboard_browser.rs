@@ -313,3 +313,103 @@ fn fifty_subjects_keep_the_page_at_twenty_updates_a_second() {
     assert_eq!(r["overview_live"], N, "{r}");
     assert!(r["overview_updates_per_s"].as_f64().unwrap() >= 3.0, "{r}");
 }
+
+#[test]
+fn the_html_report_of_a_shipped_session_opens_offline_and_its_peaks_equal_lifts_csv() {
+    if let Some(why) = missing_browser() {
+        eprintln!("SKIPPED: the headless-browser test needs {why}");
+        return;
+    }
+    let session = Path::new(env!("CARGO_MANIFEST_DIR")).join("replay_data/squat-asymmetric-close.ergo");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("analysis");
+    let status = Command::new(env!("CARGO_BIN_EXE_ergostream"))
+        .arg("analyze")
+        .arg(&session)
+        .args(["--html", "--no-plot", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert!(!out.join("l5s1.png").exists(), "--no-plot");
+    let output = Command::new("node")
+        .current_dir(browser_dir())
+        .arg("report.mjs")
+        .arg("--file")
+        .arg(out.join("report.html"))
+        .arg("--out")
+        .arg(out_dir("report"))
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}");
+    let r: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(
+        r["blocked"].as_array().unwrap().len(),
+        0,
+        "the report asked the network: {r}"
+    );
+    assert_eq!(
+        r["requests"].as_array().unwrap().len(),
+        1,
+        "one file, nothing besides: {r}"
+    );
+    assert_eq!(r["console_errors"].as_array().unwrap().len(), 0, "{r}");
+
+    let csv = std::fs::read_to_string(out.join("lifts.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(!rows.is_empty(), "the session has lifts");
+    let shown_header: Vec<&str> = r["header"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap())
+        .collect();
+    assert_eq!(shown_header, header);
+    let shown: Vec<Vec<&str>> = r["lifts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| {
+            row.as_array()
+                .unwrap()
+                .iter()
+                .map(|c| c.as_str().unwrap())
+                .collect()
+        })
+        .collect();
+    assert_eq!(shown, rows, "the report's peak table is lifts.csv");
+
+    assert_eq!(r["charts"], 4);
+    assert!(
+        r["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|p| p.as_u64().unwrap() > 100),
+        "{r}"
+    );
+    let facts = &r["facts"];
+    assert!(
+        facts["sensor layout"].as_str().unwrap().contains("right_foot"),
+        "{facts}"
+    );
+    assert!(
+        facts["calibration"]
+            .as_str()
+            .unwrap()
+            .starts_with("from the still N-pose"),
+        "{facts}"
+    );
+    let command = r["command"].as_str().unwrap();
+    assert!(
+        command.contains("analyze") && command.contains("--html"),
+        "{command}"
+    );
+    assert!(r["alerts"].as_u64().unwrap() >= 1);
+    assert!(r["pdf_bytes"].as_u64().unwrap() > 10_000, "it prints");
+}

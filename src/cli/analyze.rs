@@ -44,6 +44,10 @@ pub struct AnalyzeArgs {
     /// No PNG plot.
     #[arg(long)]
     pub no_plot: bool,
+    /// Also write `report.html`: plots, per-lift peaks, alerts, layout and calibration
+    /// facts and this command, in one self-contained page (offline, printable).
+    #[arg(long)]
+    pub html: bool,
     #[command(flatten)]
     pub body: BodyArgs,
 }
@@ -83,18 +87,55 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         },
         ..PipelineConfig::default()
     };
-    let plot = (!args.no_plot).then(|| {
-        let name = args
-            .file
-            .file_name()
-            .map_or("session".into(), |n| n.to_string_lossy());
-        outputs::Plot {
-            title: format!(
-                "{name}: L5/S1 loads ({})",
-                if offline { "zero-phase" } else { "live filter" }
-            ),
-            limits: config.limits,
+    let name = args
+        .file
+        .file_name()
+        .map_or("session".into(), |n| n.to_string_lossy().into_owned());
+    let filter_name = if offline {
+        "zero-phase (paper, 2.5 Hz)"
+    } else {
+        "live"
+    };
+    let report = args.html.then(|| {
+        let h = &reader.header;
+        let limit = |q: ergostream::pipeline::monitor::Quantity| {
+            let l = config.limits.levels(q);
+            let f = |v: Option<f64>| v.map_or("none".to_string(), |v| format!("{v} {}", q.unit()));
+            format!("warning {}, critical {}", f(l.warning), f(l.critical))
+        };
+        use ergostream::pipeline::monitor::Quantity;
+        outputs::ReportSpec {
+            title: format!("{name}: L5/S1 loads"),
+            command: command_line(),
+            facts: vec![
+                ("session".into(), args.file.display().to_string()),
+                (
+                    "subject".into(),
+                    format!("{} (profile {})", h.subject_id, h.subject_profile),
+                ),
+                ("recorded".into(), utc(h.start_unix_ns)),
+                ("source".into(), h.source.clone()),
+                ("rate".into(), format!("{} Hz", h.rate_hz)),
+                ("sensor layout".into(), h.sensor_layout.join(", ")),
+                ("model".into(), model.name.clone()),
+                ("filtering".into(), filter_name.into()),
+                ("Newton-Euler root".into(), config.root.name().into()),
+                ("headings".into(), config.headings.name().into()),
+                ("compression levels".into(), limit(Quantity::Compression)),
+                ("extension levels".into(), limit(Quantity::Extension)),
+                ("lateral flexion levels".into(), limit(Quantity::LateralFlexion)),
+                ("twist levels".into(), limit(Quantity::Twist)),
+            ],
         }
+    });
+    let plot = (!args.no_plot || args.html).then(|| outputs::Plot {
+        title: format!(
+            "{name}: L5/S1 loads ({})",
+            if offline { "zero-phase" } else { "live filter" }
+        ),
+        limits: config.limits,
+        png: !args.no_plot,
+        report,
     });
     let filtering = if offline {
         Filtering::ZeroPhase
@@ -155,19 +196,48 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             rejections(&a.screen)
         );
     };
-    let written = writer.finish(&a.lifts)?;
     let t0 = a.first_frame_ns.unwrap_or(0);
     let secs = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
+    let late_facts = vec![
+        (
+            "frames".to_string(),
+            format!(
+                "{} read, {} rejected by the frame checks",
+                a.frames,
+                a.screen.rejected()
+            ),
+        ),
+        (
+            "calibration".to_string(),
+            match a.calibration {
+                Some((t, heading)) => format!(
+                    "from the still N-pose ending at {:.2} s; heading {:.1} deg",
+                    secs(t),
+                    heading.to_degrees()
+                ),
+                None => "none".into(),
+            },
+        ),
+        (
+            "assumed joints".to_string(),
+            if a.assumed_joints.is_empty() {
+                "none (every segment has a sensor)".into()
+            } else {
+                format!("{} (no sensor; held at the N-pose)", a.assumed_joints.join(", "))
+            },
+        ),
+        (
+            "lifts, alerts".to_string(),
+            format!("{} lifts, {} alerts", a.lifts.len(), a.alert_starts),
+        ),
+    ];
+    let written = writer.finish(&a.lifts, late_facts)?;
     println!(
         "{}: {} frames ({} skipped), {} filtering, {:.0} frames/s through the pipeline",
         args.file.display(),
         a.frames,
         a.screen.rejected(),
-        if offline {
-            "zero-phase (paper, 2.5 Hz)"
-        } else {
-            "live"
-        },
+        filter_name,
         a.frames_per_s()
     );
     if !a.assumed_joints.is_empty() {
@@ -218,6 +288,45 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     }
     println!("{} alerts; results in {}", a.alert_starts, out.display());
     Ok(())
+}
+
+/// This process's command line, each argument quoted where a shell would need it.
+fn command_line() -> String {
+    std::env::args()
+        .map(|a| {
+            if !a.is_empty()
+                && a.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+@".contains(&b))
+            {
+                a
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// `ns` since the Unix epoch as a UTC date and time (`2026-03-01 14:05:09 UTC`).
+fn utc(ns: u64) -> String {
+    let s = ns / 1_000_000_000;
+    let (days, rem) = ((s / 86_400) as i64, s % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02} UTC",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 /// What the frame checks rejected, for a message that would otherwise blame the data

@@ -66,6 +66,11 @@ pub struct OfflinePipeline {
 }
 
 impl OfflinePipeline {
+    /// The calibration in use, once the first still N-pose was found.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
     /// For a recording at `config.rate_hz` (`config.filter` is not used: the filter is
     /// the paper's, zero-phase), with windows of [`WINDOW_MARGINS`] margins.
     pub fn new(model: &Model, config: PipelineConfig) -> Result<Self, PipelineError> {

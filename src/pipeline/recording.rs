@@ -284,6 +284,14 @@ impl RecordingRun {
         }
     }
 
+    /// The calibration in use, once the first still N-pose was found.
+    pub fn calibration(&self) -> Option<&crate::pipeline::calibrate::Calibration> {
+        match &self.assembly {
+            Assembly::Live { pipeline, .. } => pipeline.calibration.as_ref(),
+            Assembly::ZeroPhase { pipeline, .. } => pipeline.calibration(),
+        }
+    }
+
     /// A hand-load change (sensor time ns, kg) as recorded; changes come in time order.
     pub fn hand_load(&mut self, t_ns: u64, kg: f64) {
         match &mut self.assembly {

@@ -83,6 +83,9 @@ pub struct Analysis<S> {
     /// extension, lateral flexion, twist (N m) and compression (N), the true peak
     /// extension, and the frames compared.
     pub truth_rmse: Option<([f64; 4], f64, usize)>,
+    /// Sensor time of the still N-pose the calibration came from (ns) and the heading
+    /// it found (rad); `None` when none was found.
+    pub calibration: Option<(u64, f64)>,
     /// Why reading stopped before the end of the file (the records before it were
     /// analysed).
     pub damage: Option<SessionError>,
@@ -163,6 +166,7 @@ pub fn analyze<R: Read, S: Sink>(
         derived_rates: false,
         base_signals_lacking: 0,
         truth_rmse: None,
+        calibration: None,
         damage: None,
         reading_s: 0.0,
         pipeline_s: 0.0,
@@ -243,6 +247,7 @@ pub fn analyze<R: Read, S: Sink>(
     let [by_load, by_extension] = lifts;
     a.lifts = if has_loads { by_load } else { by_extension }.finish();
     a.truth_rmse = truth.rmse();
+    a.calibration = run.calibration().map(|c| (c.timestamp_ns, c.heading_rad));
     a.screen = run.screen;
     Ok(a)
 }

@@ -26,6 +26,7 @@ pub mod plot;
 pub mod reader;
 pub mod record;
 pub mod replay;
+pub mod report;
 pub mod table;
 pub mod xsens_mt;
 

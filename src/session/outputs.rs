@@ -1,8 +1,8 @@
 //! An analysis written into a folder as it runs: `angles.csv` (the model's named joint
 //! angles, degrees), `joints.csv` (its joint variables `q_<frame>`, rad), `loads.csv`,
 //! `alerts.csv`, `lifts.csv`, the OpenSim files `joints.mot` (the named angles,
-//! degrees) and `loads.sto` ([`super::opensim`]) and the plot `l5s1.png`
-//! ([`super::plot`]). Times count from the session's first frame, as `inspect`'s do.
+//! degrees) and `loads.sto` ([`super::opensim`]), the plot `l5s1.png`
+//! ([`super::plot`]) and the HTML report `report.html` ([`super::report`]). Times count from the session's first frame, as `inspect`'s do.
 //!
 //! [`Writer`] is the analysis' [`Sink`]: rows and alerts go in batches to a thread
 //! that writes each table row as it comes, so nothing grows with the session. The
@@ -25,14 +25,16 @@ use std::time::Instant;
 use super::analyze::{Lift, Row, Sink};
 use super::opensim;
 use super::plot::{l5s1_png, AlertSpans, Decimator, PlotError};
+use super::report::report_html;
+pub use super::report::ReportSpec;
 use super::table::TableWriter;
 use crate::files::{check_outputs, Output, WriteError};
 use crate::model::{Model, NamedAngle};
 use crate::pipeline::loads::{L5S1Outputs, MissingOutput};
 use crate::pipeline::monitor::{Alert, Limits, Phase};
 
-/// The files an analysis writes into its folder (the plot's last).
-pub const FILES: [&str; 8] = [
+/// The files an analysis writes into its folder (the plot and the report last).
+pub const FILES: [&str; 9] = [
     "angles.csv",
     "joints.csv",
     "loads.csv",
@@ -41,6 +43,7 @@ pub const FILES: [&str; 8] = [
     "loads.sto",
     "lifts.csv",
     "l5s1.png",
+    "report.html",
 ];
 
 /// Refuses an analysis into `dir` where one of its [`FILES`] is one of `inputs` (the
@@ -52,12 +55,16 @@ pub fn check(dir: &Path, inputs: &[&Path]) -> Result<(), OutputError> {
     Ok(check_outputs(inputs, &files, true)?)
 }
 
-/// The plot to draw beside the tables.
+/// The plot to draw beside the tables, as a PNG, an HTML report, or both.
 #[derive(Debug, Clone)]
 pub struct Plot {
     pub title: String,
     /// The alert levels drawn.
     pub limits: Limits,
+    /// Whether to draw `l5s1.png`.
+    pub png: bool,
+    /// Whether to write `report.html`, and what it says besides the plot and tables.
+    pub report: Option<ReportSpec>,
 }
 
 /// Why the outputs could not be written.
@@ -205,8 +212,8 @@ fn scratch(path: &Path) -> Result<File, OutputError> {
 enum Message {
     Rows(Vec<Row>),
     Alerts(Vec<Alert>),
-    /// The end, with the lifts.
-    Finish(Vec<Lift>),
+    /// The end, with the lifts and the report's facts known only then.
+    Finish(Vec<Lift>, Vec<(String, String)>),
 }
 
 /// Everything the writing thread writes.
@@ -291,7 +298,7 @@ impl Files {
     }
 
     /// Completes every file, draws the plot and renames them all into place.
-    fn close(self, lifts: &[Lift]) -> Result<(), OutputError> {
+    fn close(self, lifts: &[Lift], late_facts: Vec<(String, String)>) -> Result<(), OutputError> {
         let secs = |t| self.secs(t);
         let mut table = Table::create(
             self.dir.join("lifts.csv"),
@@ -324,28 +331,47 @@ impl Files {
         let out_names: Vec<&str> = self.out_names.iter().map(String::as_str).collect();
         done.push(self.sto.close(|n| opensim::joint_loads_header(n, &out_names))?);
         done.push(table.close()?);
+        let (mut png_done, mut report_done) = (false, false);
         if let Some((plot, series, spans)) = &self.plot {
-            let png = create(&self.dir.join("l5s1.png"))?;
-            l5s1_png(
-                png.temp_path(),
-                &plot.title,
-                &series.series(),
-                spans.spans(),
-                self.t0_ns,
-                &plot.limits,
-            )
-            .map_err(|e| PlotError {
-                path: png.target().display().to_string(),
-                ..e
-            })?;
-            done.push(png);
+            let series = series.series();
+            if plot.png {
+                let png = create(&self.dir.join("l5s1.png"))?;
+                l5s1_png(
+                    png.temp_path(),
+                    &plot.title,
+                    &series,
+                    spans.spans(),
+                    self.t0_ns,
+                    &plot.limits,
+                )
+                .map_err(|e| PlotError {
+                    path: png.target().display().to_string(),
+                    ..e
+                })?;
+                done.push(png);
+                png_done = true;
+            }
+            if let Some(spec) = &plot.report {
+                let path = self.dir.join("report.html");
+                let mut spec = spec.clone();
+                spec.facts.extend(late_facts);
+                let html = report_html(&spec, &series, spans.spans(), self.t0_ns, &plot.limits, lifts);
+                let mut out = create(&path)?;
+                out.write_all(html.as_bytes())
+                    .map_err(|source| write_error(&path, source))?;
+                done.push(close(out, &path)?);
+                report_done = true;
+            }
         }
         for out in done {
             out.commit()?;
         }
-        if self.plot.is_none() {
-            // No stale plot of an earlier analysis beside these tables.
+        // No stale plot or report of an earlier analysis beside these tables.
+        if !png_done {
             let _ = std::fs::remove_file(self.dir.join("l5s1.png"));
+        }
+        if !report_done {
+            let _ = std::fs::remove_file(self.dir.join("report.html"));
         }
         Ok(())
     }
@@ -449,13 +475,14 @@ impl Writer {
     }
 
     /// Writes the rows still held, `lifts.csv` of `lifts`, completes the OpenSim files
-    /// and draws the plot. Returns the time the writing thread was busy, s.
-    pub fn finish(mut self, lifts: &[Lift]) -> Result<f64, OutputError> {
+    /// and draws the plot and the report (with `late_facts` after the plot's own).
+    /// Returns the time the writing thread was busy, s.
+    pub fn finish(mut self, lifts: &[Lift], late_facts: Vec<(String, String)>) -> Result<f64, OutputError> {
         if !self.rows.is_empty() {
             let rows = std::mem::take(&mut self.rows);
             self.send(Message::Rows(rows))?;
         }
-        self.send(Message::Finish(lifts.to_vec()))?;
+        self.send(Message::Finish(lifts.to_vec(), late_facts))?;
         self.tx = None;
         self.join()
     }
@@ -470,8 +497,8 @@ fn write_all(mut files: Files, rx: Receiver<Message>) -> Result<f64, OutputError
         match message {
             Message::Rows(rows) => files.rows(&rows)?,
             Message::Alerts(alerts) => files.alerts(&alerts)?,
-            Message::Finish(lifts) => {
-                files.close(&lifts)?;
+            Message::Finish(lifts, facts) => {
+                files.close(&lifts, facts)?;
                 return Ok(busy + started.elapsed().as_secs_f64());
             }
         }
