@@ -4,8 +4,18 @@ use ergostream_proto::{AlertEvent, LoadFrame};
 
 use crate::pipeline::monitor::Quantity;
 
-/// One-line description of an alert event (console and log).
+/// Target of the service's log lines that report alerts: a console that prints the
+/// alerts itself turns it off (`ergostream::alerts=off`).
+pub const ALERT_LOG_TARGET: &str = "ergostream::alerts";
+
+/// One-line description of an alert event (console and log), times in s of the
+/// service's clock.
 pub fn describe_alert(a: &AlertEvent) -> String {
+    describe_alert_from(a, 0)
+}
+
+/// [`describe_alert`] with times in s from `origin_ns` (the session's start).
+pub fn describe_alert_from(a: &AlertEvent, origin_ns: u64) -> String {
     let quantity = Quantity::ALL
         .get(a.quantity as usize)
         .map_or("unknown", |q| q.name());
@@ -20,7 +30,7 @@ pub fn describe_alert(a: &AlertEvent) -> String {
             "subject {}: {severity} L5/S1 {quantity} above {:.0} {unit} since {:.3} s (peak {:.0} {unit})",
             a.subject_id,
             a.level,
-            a.start_ns as f64 * 1e-9,
+            seconds_from(a.start_ns, origin_ns),
             a.peak
         )
     } else {
@@ -31,11 +41,25 @@ pub fn describe_alert(a: &AlertEvent) -> String {
     }
 }
 
+/// `t_ns − origin_ns`, s (negative before the origin).
+fn seconds_from(t_ns: u64, origin_ns: u64) -> f64 {
+    if t_ns >= origin_ns {
+        (t_ns - origin_ns) as f64 * 1e-9
+    } else {
+        -((origin_ns - t_ns) as f64 * 1e-9)
+    }
+}
+
 /// One-line summary of a loads frame: time, hand load, L5/S1 moments, compression.
 pub fn describe_loads(f: &LoadFrame) -> String {
+    describe_loads_from(f, 0)
+}
+
+/// [`describe_loads`] with the time in s from `origin_ns` (the session's start).
+pub fn describe_loads_from(f: &LoadFrame, origin_ns: u64) -> String {
     format!(
         "t {:10.3} s  load {:4.1} kg  L5/S1 extension {:+7.1}  lateral {:+6.1}  twist {:+6.1} N m  compression {:5.0} N",
-        f.estimate_time_ns as f64 * 1e-9,
+        seconds_from(f.estimate_time_ns, origin_ns),
         f.hand_load_kg,
         f.named[0],
         f.named[1],

@@ -95,6 +95,17 @@ pub enum Command {
     },
 }
 
+impl Cli {
+    /// Log directives that keep a command's console from saying a thing twice (the
+    /// demo's console prints each alert itself).
+    pub fn quiet_log_targets(&self) -> Vec<String> {
+        match self.command {
+            Command::Demo(_) => vec![format!("{}=off", ergostream::describe::ALERT_LOG_TARGET)],
+            _ => Vec::new(),
+        }
+    }
+}
+
 /// Where processes meet over iceoryx2.
 #[derive(Debug, Clone, Args)]
 pub struct IpcArgs {

@@ -144,9 +144,9 @@ impl SubjectTask {
             let ev = alert_event(self.subject, a);
             self.report.alerts += 1;
             if a.phase == Phase::Start {
-                tracing::warn!("{}", describe_alert(&ev));
+                tracing::warn!(target: crate::describe::ALERT_LOG_TARGET, "{}", describe_alert(&ev));
             } else {
-                tracing::info!("{}", describe_alert(&ev));
+                tracing::info!(target: crate::describe::ALERT_LOG_TARGET, "{}", describe_alert(&ev));
             }
             out.alert(&ev)?;
         }
