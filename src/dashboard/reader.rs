@@ -2,7 +2,8 @@
 //! topics into the [`Hub`] every poll period, and publishes the control requests the
 //! pages make (when allowed). It reads on a timer instead of waking on every sample:
 //! fifty subjects at 100 Hz on five topics would wake it 25 000 times a second, while a
-//! 20 ms poll reads the same frames in 50 wakes (the topics buffer 0.64 s).
+//! 20 ms poll reads the same frames in 50 wakes (the topics buffer 0.64 s). Its
+//! per-subject readers have no event listener at all.
 
 use std::fmt::Debug;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,7 +20,7 @@ use super::state::Hub;
 use super::Subjects;
 use crate::clock::monotonic_ns;
 use crate::ipc::{
-    GatewayPublisher, GatewaySubscriber, IpcError, IpcSettings, StreamPublisher, StreamSubscriber,
+    GatewayPublisher, GatewaySubscriber, IpcError, IpcSettings, PolledSubscriber, StreamPublisher,
 };
 use crate::pipeline::monitor::Limits;
 
@@ -33,11 +34,11 @@ pub enum ControlRequest {
 /// One subject's own topics.
 struct SubjectStreams {
     id: u32,
-    imu: StreamSubscriber<ImuFrame>,
-    joints: StreamSubscriber<JointFrame>,
-    loads: StreamSubscriber<LoadFrame>,
-    alerts: StreamSubscriber<AlertEvent>,
-    cumulative: StreamSubscriber<CumulativeLoad>,
+    imu: PolledSubscriber<ImuFrame>,
+    joints: PolledSubscriber<JointFrame>,
+    loads: PolledSubscriber<LoadFrame>,
+    alerts: PolledSubscriber<AlertEvent>,
+    cumulative: PolledSubscriber<CumulativeLoad>,
 }
 
 /// A gateway's topics (every subject in each sample).
@@ -156,11 +157,11 @@ fn open(node: &Node<ipc::Service>, subjects: &Subjects) -> Result<Streams, IpcEr
                 .map(|&(id, _)| {
                     Ok(SubjectStreams {
                         id,
-                        imu: StreamSubscriber::new(node, Topic::Imu, id)?,
-                        joints: StreamSubscriber::new(node, Topic::Joints, id)?,
-                        loads: StreamSubscriber::new(node, Topic::Loads, id)?,
-                        alerts: StreamSubscriber::new(node, Topic::Alerts, id)?,
-                        cumulative: StreamSubscriber::new(node, Topic::Cumulative, id)?,
+                        imu: PolledSubscriber::new(node, Topic::Imu, id)?,
+                        joints: PolledSubscriber::new(node, Topic::Joints, id)?,
+                        loads: PolledSubscriber::new(node, Topic::Loads, id)?,
+                        alerts: PolledSubscriber::new(node, Topic::Alerts, id)?,
+                        cumulative: PolledSubscriber::new(node, Topic::Cumulative, id)?,
                     })
                 })
                 .collect::<Result<_, IpcError>>()?,
@@ -169,8 +170,7 @@ fn open(node: &Node<ipc::Service>, subjects: &Subjects) -> Result<Streams, IpcEr
 }
 
 /// Reads every waiting sample of one per-subject topic, in place.
-fn drain<T: Debug + ZeroCopySend + Copy + 'static>(sub: &StreamSubscriber<T>, mut on: impl FnMut(&T)) {
-    let _ = sub.drain_events();
+fn drain<T: Debug + ZeroCopySend + Copy + 'static>(sub: &PolledSubscriber<T>, mut on: impl FnMut(&T)) {
     while let Ok(Some(sample)) = sub.subscriber.receive() {
         on(&sample);
     }

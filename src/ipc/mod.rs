@@ -472,6 +472,28 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
     }
 }
 
+/// Receives one topic of one subject without an event listener, for a reader that
+/// polls on a timer (the dashboard): no notification to take, no socket per topic.
+pub struct PolledSubscriber<T: Debug + ZeroCopySend + Copy + 'static> {
+    pub service: String,
+    pub subscriber: Subscriber<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> PolledSubscriber<T> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
+        let service = topic.service_name(subject);
+        let subscriber = pubsub_service::<T>(node, &service)?
+            .subscriber_builder()
+            .buffer_size(BUFFER_FRAMES)
+            .create()
+            .map_err(|source| IpcError::Subscriber {
+                service: service.clone(),
+                source,
+            })?;
+        Ok(PolledSubscriber { service, subscriber })
+    }
+}
+
 /// How long a 100 Hz stream may be silent before it counts as lost.
 pub const SOURCE_LOST_AFTER: Duration = Duration::from_millis(250);
 
