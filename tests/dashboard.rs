@@ -322,7 +322,8 @@ fn allowed_control_reaches_the_control_and_hand_load_topics() {
     assert_eq!((m.subject_id, m.kg), (7, 12.5));
 
     // Bad requests are refused with a reason, not published.
-    let cases: [(&str, &[(&str, &str)], &str, u16); 7] = [
+    type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], &'a str, u16);
+    let cases: [Case; 7] = [
         ("/api/subjects/7/calibrate", &[], "{}", 415),
         ("/api/subjects/7/hand_load", &json, "{\"kg\": -1}", 422),
         ("/api/subjects/7/hand_load", &json, "{\"kg\": 1e9}", 422),
