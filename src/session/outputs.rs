@@ -3,8 +3,9 @@
 //! `alerts.csv`, `lifts.csv` (per lift: peaks, and the NIOSH equation where the lift
 //! has a hand load), `scores.csv` (RULA and REBA), `action_levels.csv` (time at each
 //! action level), the OpenSim files `joints.mot` (the named angles, degrees) and
-//! `loads.sto` ([`super::opensim`]) and the plots `l5s1.png` and `scores.png`
-//! ([`super::plot`]). Times count from the session's first frame, as `inspect`'s do.
+//! `loads.sto` ([`super::opensim`]), the plots `l5s1.png` and `scores.png`
+//! ([`super::plot`]) and the HTML report `report.html` ([`super::report`]). Times count
+//! from the session's first frame, as `inspect`'s do.
 //!
 //! [`Writer`] is the analysis' [`Sink`]: rows and alerts go in batches to a thread
 //! that writes each table row as it comes, so nothing grows with the session. The
@@ -27,6 +28,8 @@ use std::time::Instant;
 use super::analyze::{Lift, Row, Sink};
 use super::opensim;
 use super::plot::{l5s1_png, quantities_png, AlertSpans, Decimator, PlotError};
+use super::report::report_html;
+pub use super::report::ReportSpec;
 use super::table::TableWriter;
 use crate::files::{check_outputs, Output, WriteError};
 use crate::model::{Model, NamedAngle};
@@ -35,8 +38,8 @@ use crate::pipeline::loads::{L5S1Outputs, MissingOutput};
 use crate::pipeline::monitor::{Alert, Limits, Phase, Quantity};
 use crate::scores::niosh::{End, EndResult};
 
-/// The files an analysis writes into its folder (the plots last).
-pub const FILES: [&str; 11] = [
+/// The files an analysis writes into its folder (the plots and the report last).
+pub const FILES: [&str; 12] = [
     "angles.csv",
     "joints.csv",
     "loads.csv",
@@ -48,6 +51,7 @@ pub const FILES: [&str; 11] = [
     "action_levels.csv",
     "l5s1.png",
     "scores.png",
+    "report.html",
 ];
 
 /// The plots among [`FILES`].
@@ -62,12 +66,16 @@ pub fn check(dir: &Path, inputs: &[&Path]) -> Result<(), OutputError> {
     Ok(check_outputs(inputs, &files, true)?)
 }
 
-/// The plot to draw beside the tables.
+/// The plot to draw beside the tables, as a PNG, an HTML report, or both.
 #[derive(Debug, Clone)]
 pub struct Plot {
     pub title: String,
     /// The alert levels drawn.
     pub limits: Limits,
+    /// Whether to draw `l5s1.png`.
+    pub png: bool,
+    /// Whether to write `report.html`, and what it says besides the plot and tables.
+    pub report: Option<ReportSpec>,
 }
 
 /// Why the outputs could not be written.
@@ -216,8 +224,9 @@ enum Message {
     Rows(Vec<Row>),
     Alerts(Vec<Alert>),
     Scores(Vec<ScoreSample>),
-    /// The end, with the lifts and the time at each action level.
-    Finish(Vec<Lift>, TimeAtLevel),
+    /// The end, with the lifts, the time at each action level and the report's facts
+    /// known only then.
+    Finish(Vec<Lift>, TimeAtLevel, Vec<(String, String)>),
 }
 
 /// Everything the writing thread writes.
@@ -347,7 +356,12 @@ impl Files {
     }
 
     /// Completes every file, draws the plot and renames them all into place.
-    fn close(self, lifts: &[Lift], time_at_level: &TimeAtLevel) -> Result<(), OutputError> {
+    fn close(
+        self,
+        lifts: &[Lift],
+        time_at_level: &TimeAtLevel,
+        late_facts: Vec<(String, String)>,
+    ) -> Result<(), OutputError> {
         let secs = |t| self.secs(t);
         let mut table = Table::create(self.dir.join("lifts.csv"), b',', LIFTS_HEADER)?;
         for (i, l) in lifts.iter().enumerate() {
@@ -392,31 +406,9 @@ impl Files {
             b',',
             "method,action_level,seconds,share",
         )?;
-        let t = time_at_level;
-        let total = |v: &[f64], nm: f64| v.iter().sum::<f64>() + nm;
-        let (rula_total, reba_total) = (
-            total(&t.rula_s, t.rula_not_measured_s),
-            total(&t.reba_s, t.reba_not_measured_s),
-        );
-        let rows = (1..=4)
-            .map(|l| ("rula", l.to_string(), t.rula_s[l - 1], rula_total))
-            .chain([(
-                "rula",
-                "not_measured".to_string(),
-                t.rula_not_measured_s,
-                rula_total,
-            )])
-            .chain((0..=4).map(|l| ("reba", l.to_string(), t.reba_s[l], reba_total)))
-            .chain([(
-                "reba",
-                "not_measured".to_string(),
-                t.reba_not_measured_s,
-                reba_total,
-            )]);
-        for (method, level, seconds, total) in rows {
+        for (method, level, seconds, share) in action_level_rows(time_at_level) {
             levels.io(|w| {
-                w.text(method).text(&level).num(seconds, 2);
-                w.num(if total > 0.0 { seconds / total } else { 0.0 }, 4);
+                w.text(method).text(&level).num(seconds, 2).num(share, 4);
                 w.end_row()
             })?;
         }
@@ -436,43 +428,71 @@ impl Files {
         let out_names: Vec<&str> = self.out_names.iter().map(String::as_str).collect();
         done.push(self.sto.close(|n| opensim::joint_loads_header(n, &out_names))?);
         done.push(table.close()?);
+        let (mut png_done, mut report_done) = (false, false);
         if let Some((plot, series, spans, scores)) = &self.plot {
+            let series = series.series();
             let named = |png: &Output, e: PlotError| PlotError {
                 path: png.target().display().to_string(),
                 ..e
             };
-            let png = create(&self.dir.join("l5s1.png"))?;
-            l5s1_png(
-                png.temp_path(),
-                &plot.title,
-                &series.series(),
-                spans.spans(),
-                self.t0_ns,
-                &plot.limits,
-            )
-            .map_err(|e| named(&png, e))?;
-            done.push(png);
-            let png = create(&self.dir.join("scores.png"))?;
-            quantities_png(
-                png.temp_path(),
-                &format!("{}: RULA and REBA", plot.title),
-                &[Quantity::Rula, Quantity::Reba],
-                &scores.series(),
-                spans.spans(),
-                self.t0_ns,
-                &plot.limits,
-            )
-            .map_err(|e| named(&png, e))?;
-            done.push(png);
+            if plot.png {
+                let png = create(&self.dir.join("l5s1.png"))?;
+                l5s1_png(
+                    png.temp_path(),
+                    &plot.title,
+                    &series,
+                    spans.spans(),
+                    self.t0_ns,
+                    &plot.limits,
+                )
+                .map_err(|e| named(&png, e))?;
+                done.push(png);
+                let png = create(&self.dir.join("scores.png"))?;
+                quantities_png(
+                    png.temp_path(),
+                    &format!("{}: RULA and REBA", plot.title),
+                    &[Quantity::Rula, Quantity::Reba],
+                    &scores.series(),
+                    spans.spans(),
+                    self.t0_ns,
+                    &plot.limits,
+                )
+                .map_err(|e| named(&png, e))?;
+                done.push(png);
+                png_done = true;
+            }
+            if let Some(spec) = &plot.report {
+                let path = self.dir.join("report.html");
+                let mut spec = spec.clone();
+                spec.facts.extend(late_facts);
+                let html = report_html(
+                    &spec,
+                    &series,
+                    spans.spans(),
+                    self.t0_ns,
+                    &plot.limits,
+                    lifts,
+                    &scores.series(),
+                    time_at_level,
+                );
+                let mut out = create(&path)?;
+                out.write_all(html.as_bytes())
+                    .map_err(|source| write_error(&path, source))?;
+                done.push(close(out, &path)?);
+                report_done = true;
+            }
         }
         for out in done {
             out.commit()?;
         }
-        if self.plot.is_none() {
-            // No stale plot of an earlier analysis beside these tables.
+        // No stale plot or report of an earlier analysis beside these tables.
+        if !png_done {
             for png in PLOTS {
                 let _ = std::fs::remove_file(self.dir.join(png));
             }
+        }
+        if !report_done {
+            let _ = std::fs::remove_file(self.dir.join("report.html"));
         }
         Ok(())
     }
@@ -584,14 +604,20 @@ impl Writer {
     }
 
     /// Writes the rows still held, `lifts.csv` of `lifts`, `action_levels.csv` of
-    /// `time_at_level`, completes the OpenSim files and draws the plots. Returns the
-    /// time the writing thread was busy, s.
-    pub fn finish(mut self, lifts: &[Lift], time_at_level: &TimeAtLevel) -> Result<f64, OutputError> {
+    /// `time_at_level`, completes the OpenSim files and draws the plots and the report
+    /// (with `late_facts` after the plot's own). Returns the time the writing thread was
+    /// busy, s.
+    pub fn finish(
+        mut self,
+        lifts: &[Lift],
+        time_at_level: &TimeAtLevel,
+        late_facts: Vec<(String, String)>,
+    ) -> Result<f64, OutputError> {
         if !self.rows.is_empty() {
             let rows = std::mem::take(&mut self.rows);
             self.send(Message::Rows(rows))?;
         }
-        self.send(Message::Finish(lifts.to_vec(), *time_at_level))?;
+        self.send(Message::Finish(lifts.to_vec(), *time_at_level, late_facts))?;
         self.tx = None;
         self.join()
     }
@@ -607,8 +633,8 @@ fn write_all(mut files: Files, rx: Receiver<Message>) -> Result<f64, OutputError
             Message::Rows(rows) => files.rows(&rows)?,
             Message::Alerts(alerts) => files.alerts(&alerts)?,
             Message::Scores(scores) => files.scores(&scores)?,
-            Message::Finish(lifts, levels) => {
-                files.close(&lifts, &levels)?;
+            Message::Finish(lifts, levels, facts) => {
+                files.close(&lifts, &levels, facts)?;
                 return Ok(busy + started.elapsed().as_secs_f64());
             }
         }
@@ -679,8 +705,42 @@ fn niosh_end(t: &mut TableWriter<Output>, e: &EndResult) {
     };
 }
 
+/// The rows of `action_levels.csv`: method, action level (or `not_measured`), seconds
+/// and share of the method's scored time.
+pub(crate) fn action_level_rows(t: &TimeAtLevel) -> Vec<(&'static str, String, f64, f64)> {
+    let total = |v: &[f64], nm: f64| v.iter().sum::<f64>() + nm;
+    let (rula, reba) = (
+        total(&t.rula_s, t.rula_not_measured_s),
+        total(&t.reba_s, t.reba_not_measured_s),
+    );
+    let share = |v: f64, total: f64| if total > 0.0 { v / total } else { 0.0 };
+    (1..=4)
+        .map(|l| {
+            (
+                "rula",
+                l.to_string(),
+                t.rula_s[l - 1],
+                share(t.rula_s[l - 1], rula),
+            )
+        })
+        .chain([(
+            "rula",
+            "not_measured".to_string(),
+            t.rula_not_measured_s,
+            share(t.rula_not_measured_s, rula),
+        )])
+        .chain((0..=4).map(|l| ("reba", l.to_string(), t.reba_s[l], share(t.reba_s[l], reba))))
+        .chain([(
+            "reba",
+            "not_measured".to_string(),
+            t.reba_not_measured_s,
+            share(t.reba_not_measured_s, reba),
+        )])
+        .collect()
+}
+
 /// The NIOSH flags of both ends as text: `origin:H<25 destination:H>63`.
-fn niosh_flags(origin: u16, destination: u16) -> String {
+pub(crate) fn niosh_flags(origin: u16, destination: u16) -> String {
     use crate::scores::niosh::Flags;
     const NAMES: [(u16, &str); 8] = [
         (Flags::H_RAISED, "H<25"),
