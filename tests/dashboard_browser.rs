@@ -402,12 +402,15 @@ fn the_html_report_of_a_shipped_session_opens_offline_and_its_peaks_equal_lifts_
     assert_eq!(r["levels"], 11, "RULA 1-4, REBA 0-4, not measured each");
 
     assert_eq!(r["charts"], 6, "L5/S1 four, RULA and REBA");
+    // Points per chart: the L5/S1 series at 100 Hz, the scores at 10 Hz (6.5 s).
+    let points: Vec<u64> = r["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_u64().unwrap())
+        .collect();
     assert!(
-        r["points"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .all(|p| p.as_u64().unwrap() > 100),
+        points[..4].iter().all(|&p| p > 100) && points[4..].iter().all(|&p| p > 40),
         "{r}"
     );
     let facts = &r["facts"];
