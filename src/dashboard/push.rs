@@ -325,7 +325,7 @@ impl Pusher {
         let values = l.map(|l| [l.extension_nm, l.lateral_flexion_nm, l.twist_nm, l.compression_n]);
         let mut severities = [0u8; 4];
         if let Some(v) = values {
-            for (k, q) in Quantity::ALL.into_iter().enumerate() {
+            for (k, q) in Quantity::L5S1.into_iter().enumerate() {
                 severities[k] = severity(s.limits.levels(q), judged(q, v[k]));
             }
         }

@@ -359,7 +359,7 @@ fn hello(st: &AppState, view: &Ask) -> Utf8Bytes {
             .unwrap_or_else(|e| e.into_inner())
             .get(*id)
             .map(|s| {
-                crate::pipeline::monitor::Quantity::ALL
+                crate::pipeline::monitor::Quantity::L5S1
                     .map(|q| super::push::LevelsOut::from(s.limits.levels(q)))
                     .to_vec()
             }),

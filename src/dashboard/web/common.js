@@ -1,8 +1,8 @@
 // Shared by both pages: the WebSocket to the dashboard, reconnecting, and the status line.
 "use strict";
 
-const QUANTITIES = ["extension", "lateral flexion", "twist", "compression"];
-const UNITS = ["N m", "N m", "N m", "N"];
+const QUANTITIES = ["extension", "lateral flexion", "twist", "compression", "lifting index", "RULA", "REBA"];
+const UNITS = ["N m", "N m", "N m", "N", "", "", ""];
 
 function fmt(v, digits) {
   if (v === null || v === undefined || !isFinite(v)) return "–";
