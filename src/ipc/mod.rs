@@ -405,17 +405,25 @@ pub struct Events {
     pub publisher_died: bool,
 }
 
+/// A subscriber of a per-subject stream `service`, with the stream's buffer.
+fn stream_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    service: &str,
+) -> Result<Subscriber<ipc::Service, T, ()>, IpcError> {
+    pubsub_service::<T>(node, service)?
+        .subscriber_builder()
+        .buffer_size(BUFFER_FRAMES)
+        .create()
+        .map_err(|source| IpcError::Subscriber {
+            service: service.to_string(),
+            source,
+        })
+}
+
 impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
     pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
         let service = topic.service_name(subject);
-        let subscriber = pubsub_service::<T>(node, &service)?
-            .subscriber_builder()
-            .buffer_size(BUFFER_FRAMES)
-            .create()
-            .map_err(|source| IpcError::Subscriber {
-                service: service.clone(),
-                source,
-            })?;
+        let subscriber = stream_subscriber::<T>(node, &service)?;
         let listener = event_service(
             node,
             &topic.event_service_name(subject),
@@ -482,14 +490,7 @@ pub struct PolledSubscriber<T: Debug + ZeroCopySend + Copy + 'static> {
 impl<T: Debug + ZeroCopySend + Copy + 'static> PolledSubscriber<T> {
     pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
         let service = topic.service_name(subject);
-        let subscriber = pubsub_service::<T>(node, &service)?
-            .subscriber_builder()
-            .buffer_size(BUFFER_FRAMES)
-            .create()
-            .map_err(|source| IpcError::Subscriber {
-                service: service.clone(),
-                source,
-            })?;
+        let subscriber = stream_subscriber::<T>(node, &service)?;
         Ok(PolledSubscriber { service, subscriber })
     }
 }
