@@ -4,9 +4,11 @@
 //! and from the pelvis (`pipeline_frame_<filter>_pelvis`). Frames come from the
 //! simulator with typical noise (stoop-asymmetric-close), replayed with increasing
 //! sequence numbers. Then the stages alone, the loads stage from each root among them,
-//! and the ergonomics stage with and without a scored sample.
+//! and the ergonomics stage with and without a scored sample. Last, `pipeline_subjects/N`:
+//! one frame for each of N calibrated subjects' pipelines in turn (the working set of a
+//! service worker with N subjects), reported per subject-frame.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ergostream::model::layout::SensorLayout;
 use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
@@ -185,5 +187,42 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// One frame for each of N subjects in turn, each at another point of the frames (as
+/// `replay --fan-out` sends them); per subject-frame through [`Throughput::Elements`].
+fn subjects(c: &mut Criterion) {
+    let (model, frames) = frames();
+    let mut group = c.benchmark_group("pipeline_subjects");
+    group.sample_size(20);
+    for n in [1usize, 10, 100, 1000] {
+        let mut pipelines: Vec<SubjectPipeline> = (0..n)
+            .map(|_| SubjectPipeline::new(&model, PipelineConfig::default()).unwrap())
+            .collect();
+        for p in &mut pipelines {
+            for f in &frames[..150] {
+                p.process(&model, f).unwrap();
+            }
+        }
+        let moving = frames.len() - 150;
+        let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
+        let mut k: u64 = 1000;
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+            b.iter(|| {
+                for (j, p) in pipelines.iter_mut().enumerate() {
+                    let mut f = frames[150 + (k as usize + j * moving / n) % moving];
+                    f.sequence = k;
+                    f.timestamp_ns = k * 10_000_000;
+                    if p.process(&model, black_box(&f)).unwrap() == Outcome::Output {
+                        fill_outputs(&model, p, &f, &mut jf, &mut lf);
+                    }
+                }
+                k += 1;
+                black_box(lf.l5s1_compression_n)
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench, subjects);
 criterion_main!(benches);
