@@ -13,7 +13,8 @@ use ergostream_proto::{ImuFrame, N_SENSORS};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::ipc::{IpcError, StreamSubscriber, SOURCE_LOST_AFTER};
+use crate::bridge::zenoh::wire::Wire;
+use crate::ipc::{GatewaySubscriber, IpcError, StreamSubscriber, SOURCE_LOST_AFTER};
 
 /// A forward time step larger than this counts as a time jump, ns.
 pub const TIME_JUMP_NS: u64 = 1_000_000_000;
@@ -308,6 +309,101 @@ where
     }
     match result {
         _ if stop_requested() => Ok(StreamEnd::Signal),
+        _ if stopped => Ok(StreamEnd::Stopped),
+        Ok(_) => Ok(StreamEnd::Signal),
+        Err(e) => Err(IpcError::Wait(e).into()),
+    }
+}
+
+/// How often [`run_gateway_stream`] checks its subject for a lost source.
+const GATEWAY_LOST_CHECK: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// As [`run_stream`] for one subject of a gateway's topic (every subject in each
+/// sample): the subject's frames in order, [`StreamEvent::Lost`] when none came for
+/// [`SOURCE_LOST_AFTER`] (checked every 50 ms), [`StreamEvent::Died`] when a publisher
+/// of the topic died after the subject's frames stopped. A gateway keeps no history. Ends on
+/// SIGINT or SIGTERM.
+pub fn run_gateway_stream<T, E>(
+    node: &Node<ipc::Service>,
+    sub: &GatewaySubscriber<T>,
+    subject: u32,
+    on: impl FnMut(StreamEvent<'_, T>) -> Result<CallbackProgression, E>,
+) -> Result<StreamEnd, E>
+where
+    T: Wire,
+    E: From<IpcError>,
+{
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(IpcError::WaitSet)?;
+    let _notified = waitset
+        .attach_notification(&sub.listener)
+        .map_err(IpcError::Attach)?;
+    let tick = waitset
+        .attach_interval(GATEWAY_LOST_CHECK)
+        .map_err(IpcError::Attach)?;
+    let mut handler = Handler { on, failure: None };
+    let (mut live, mut seen, mut stopped) = (false, false, false);
+    let mut last_ns = 0;
+    let mut on_wake = |id: WaitSetAttachmentId<ipc::Service>| {
+        let mut died = sub.drain_events();
+        loop {
+            let slice = match sub.receive() {
+                Ok(Some(slice)) => slice,
+                Ok(None) => break,
+                Err(e) => {
+                    handler.failure.get_or_insert(e.into());
+                    stopped = true;
+                    return CallbackProgression::Stop;
+                }
+            };
+            for v in slice.values().iter().filter(|v| v.subject() == subject) {
+                last_ns = crate::clock::monotonic_ns();
+                seen = true;
+                if !live {
+                    live = true;
+                    if handler.call::<T>(StreamEvent::Live) {
+                        stopped = true;
+                        return CallbackProgression::Stop;
+                    }
+                }
+                if handler.call(StreamEvent::Frame(v)) {
+                    stopped = true;
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        let silent_ns = crate::clock::monotonic_ns().saturating_sub(last_ns);
+        if id.has_event_from(&tick) && live && silent_ns > SOURCE_LOST_AFTER.as_nanos() as u64 {
+            live = false;
+            if handler.call::<T>(StreamEvent::Lost) {
+                stopped = true;
+                return CallbackProgression::Stop;
+            }
+            crate::ipc::sweep_dead_nodes(node);
+            died |= sub.drain_events();
+        }
+        // A death while the subject's frames still flow was another subject's publisher.
+        if died && seen && silent_ns > GATEWAY_LOST_CHECK.as_nanos() as u64 {
+            live = false;
+            if handler.call::<T>(StreamEvent::Died) {
+                stopped = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    };
+    let result = loop {
+        match waitset.wait_and_process(&mut on_wake) {
+            Ok(WaitSetRunResult::Interrupt) => continue,
+            other => break other,
+        }
+    };
+    if let Some(e) = handler.failure {
+        return Err(e);
+    }
+    match result {
         _ if stopped => Ok(StreamEnd::Stopped),
         Ok(_) => Ok(StreamEnd::Signal),
         Err(e) => Err(IpcError::Wait(e).into()),

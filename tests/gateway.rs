@@ -276,3 +276,117 @@ fn simulated_suits_and_calibration_requests_reach_their_subjects_through_the_gat
         assert!(line.contains("400 frames received, 0 skipped"), "{line}");
     }
 }
+
+#[test]
+fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died() {
+    let prefix = Prefix::new("gwsub");
+    let dir = tempfile::tempdir().unwrap();
+    let session = dir.path().join("s.ergo");
+    let s = session.to_str().unwrap();
+    let made = ergostream(
+        &prefix,
+        &[
+            "simulate",
+            "--task",
+            "paper-tasks",
+            "--duration",
+            "3",
+            "--fast",
+            "--out",
+            s,
+        ],
+    )
+    .stderr(Stdio::null())
+    .status()
+    .unwrap();
+    assert!(made.success());
+    let bad = ergostream(&prefix, &["subscribe", "imu", "--gateway", "no/slash"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--gateway `no/slash`: not a gateway name"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+    let mut sub = Proc(
+        ergostream(
+            &prefix,
+            &[
+                "subscribe",
+                "imu",
+                "--gateway",
+                "g",
+                "--subject",
+                "2",
+                "--format",
+                "jsonl",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let (out, err) = (
+        collect(sub.0.stdout.take().unwrap()),
+        collect(sub.0.stderr.take().unwrap()),
+    );
+    wait_for("the subscriber", Duration::from_secs(20), || {
+        count(&err, "subscribed to gateway `g`") == 1
+    });
+    let mut replay = Proc(
+        ergostream(
+            &prefix,
+            &[
+                "replay",
+                s,
+                "--fan-out",
+                "3",
+                "--subject",
+                "1",
+                "--gateway",
+                "g",
+                "--loop",
+            ],
+        )
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap(),
+    );
+    wait_for("200 frames of subject 2", Duration::from_secs(30), || {
+        out.lock().unwrap().len() >= 200
+    });
+    replay.0.kill().unwrap(); // SIGKILL: the subscriber finds the dead node itself
+    replay.0.wait().unwrap();
+    wait_for("source lost and died", Duration::from_secs(20), || {
+        count(&err, "source died (publisher process gone)") == 1
+    });
+    sigterm(&sub);
+    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+    let err = err.lock().unwrap().join("\n");
+    let (live, lost) = (
+        err.find("imu source live").expect(&err),
+        err.find("imu source lost").expect(&err),
+    );
+    assert!(
+        live < lost && lost < err.find("imu source died").unwrap(),
+        "{err}"
+    );
+    let frames: Vec<serde_json::Value> = out
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(
+        frames.iter().all(|f| f["subject_id"] == 2),
+        "only subject 2's frames"
+    );
+    let seq: Vec<u64> = frames.iter().map(|f| f["sequence"].as_u64().unwrap()).collect();
+    assert!(
+        seq.windows(2).all(|w| w[1] == w[0] + 1),
+        "in order, none lost: {seq:?}"
+    );
+    assert!(err.contains(&format!("{} frames received", seq.len())), "{err}");
+}

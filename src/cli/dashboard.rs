@@ -55,13 +55,7 @@ pub fn config(args: &DashboardArgs) -> Result<DashboardConfig> {
         None => ServiceConfig::default(),
     };
     let gateway = args.gateway.clone().or(service.gateway.clone());
-    if let Some(g) = &gateway {
-        anyhow::ensure!(
-            ergostream_proto::is_gateway_name(g),
-            "--gateway `{g}`: not a gateway name (1 to {} letters, digits, `-` or `_`)",
-            ergostream_proto::MAX_GATEWAY_NAME
-        );
-    }
+    super::check_gateway(gateway.as_deref())?;
     let ids = if !args.subjects.is_empty() {
         args.subjects.clone()
     } else if args.config.is_some() || gateway.is_none() {

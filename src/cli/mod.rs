@@ -204,6 +204,18 @@ impl BodyArgs {
     }
 }
 
+/// Refuses a `--gateway` value that is not a gateway name.
+pub fn check_gateway(gateway: Option<&str>) -> Result<()> {
+    if let Some(g) = gateway {
+        anyhow::ensure!(
+            ergostream_proto::is_gateway_name(g),
+            "--gateway `{g}`: not a gateway name (1 to {} letters, digits, `-` or `_`)",
+            ergostream_proto::MAX_GATEWAY_NAME
+        );
+    }
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Model { command } => model::run(command),

@@ -69,13 +69,7 @@ pub fn run(args: &SendArgs) -> Result<()> {
         "--linger {}: must be between 0 and 3600 s",
         args.linger
     );
-    if let Some(g) = args.gateway.as_deref() {
-        anyhow::ensure!(
-            ergostream_proto::is_gateway_name(g),
-            "--gateway `{g}`: not a gateway name (1 to {} letters, digits, `-` or `_`)",
-            ergostream_proto::MAX_GATEWAY_NAME
-        );
-    }
+    super::check_gateway(args.gateway.as_deref())?;
     let now = monotonic_ns();
     let _publisher: Box<dyn std::any::Any> = match args.message {
         Message::Calibrate => publish(

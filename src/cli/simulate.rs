@@ -187,13 +187,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         stamp_at_send: args.stamp_at_send,
         frames,
     };
-    if let Some(g) = args.gateway.as_deref() {
-        anyhow::ensure!(
-            ergostream_proto::is_gateway_name(g),
-            "--gateway `{g}`: not a gateway name (1 to {} letters, digits, `-` or `_`)",
-            ergostream_proto::MAX_GATEWAY_NAME
-        );
-    }
+    super::check_gateway(args.gateway.as_deref())?;
     let p = publish(
         &node,
         &mut session,

@@ -12,9 +12,8 @@ use iceoryx2::prelude::CallbackProgression;
 
 use super::IpcArgs;
 use ergostream::clock::monotonic_ns;
-use ergostream::ingest::{run_stream, FrameCheck, StreamEnd, StreamEvent};
-use ergostream::ipc::IpcError;
-use ergostream::ipc::StreamSubscriber;
+use ergostream::ingest::{run_gateway_stream, run_stream, FrameCheck, StreamEnd, StreamEvent};
+use ergostream::ipc::{GatewaySubscriber, IpcError, StreamSubscriber};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum Format {
@@ -28,6 +27,10 @@ pub struct SubscribeArgs {
     pub topic: String,
     #[arg(long, default_value_t = 1)]
     pub subject: u32,
+    /// Read the subject's frames from gateway G's topic (every subject of the gateway
+    /// in each sample) instead of the subject's own.
+    #[arg(long, value_name = "G")]
+    pub gateway: Option<String>,
     /// Exit after this many frames.
     #[arg(long)]
     pub count: Option<u64>,
@@ -256,6 +259,7 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
         let known: Vec<&str> = Topic::ALL.iter().map(|t| t.name()).collect();
         bail!("unknown topic `{}` (known: {})", args.topic, known.join(", "));
     };
+    super::check_gateway(args.gateway.as_deref())?;
     let settings = args.ipc.settings()?;
     let node = settings.node(&format!("ergostream-subscribe-{}", std::process::id()))?;
     let stdout = std::io::stdout();
@@ -313,29 +317,40 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
             Ok(CallbackProgression::Continue)
         }};
     }
+    // One subject's stream: its own topic, or its frames in a gateway's.
+    macro_rules! stream {
+        ($ty:ty, $on:expr) => {{
+            match &args.gateway {
+                Some(g) => {
+                    let sub = GatewaySubscriber::<$ty>::new(&node, topic, g)?;
+                    status(&format!("subscribed to gateway `{g}`, waiting for frames"));
+                    run_gateway_stream(&node, &sub, subject, $on)?
+                }
+                None => {
+                    let sub = StreamSubscriber::<$ty>::new(&node, topic, subject)?;
+                    status("subscribed, waiting for frames");
+                    run_stream(&node, &sub, None, $on)?
+                }
+            }
+        }};
+    }
     // Topics without ingest checks.
     macro_rules! plain {
         ($ty:ty, $print:expr, $stamp:expr) => {{
-            let sub = StreamSubscriber::<$ty>::new(&node, topic, subject)?;
-            status("subscribed, waiting for frames");
-            run_stream(&node, &sub, None, |ev| -> Result<_, IpcError> {
+            stream!($ty, |ev| -> Result<_, IpcError> {
                 handle!(ev, $print, $stamp, |_f: &$ty| Ok::<(), String>(()))
-            })?
+            })
         }};
     }
     let end = match topic {
-        Topic::Imu => {
-            let sub = StreamSubscriber::<ImuFrame>::new(&node, topic, subject)?;
-            status("subscribed, waiting for frames");
-            run_stream(&node, &sub, None, |ev| -> Result<_, IpcError> {
-                handle!(ev, print_imu, |f: &ImuFrame| f.timestamp_ns, |f: &ImuFrame| {
-                    if f.sequence == 0 {
-                        check.source_reset();
-                    }
-                    check.check(f)
-                })
-            })?
-        }
+        Topic::Imu => stream!(ImuFrame, |ev| -> Result<_, IpcError> {
+            handle!(ev, print_imu, |f: &ImuFrame| f.timestamp_ns, |f: &ImuFrame| {
+                if f.sequence == 0 {
+                    check.source_reset();
+                }
+                check.check(f)
+            })
+        }),
         Topic::Truth => plain!(TruthFrame, print_truth, |f: &TruthFrame| f.timestamp_ns),
         Topic::Joints => plain!(JointFrame, print_joints, |f: &JointFrame| f.timestamp_ns),
         Topic::Loads => plain!(LoadFrame, print_loads, |f: &LoadFrame| f.timestamp_ns),
