@@ -52,31 +52,37 @@ fn subscribe(prefix: &str, ready: &AtomicBool, stop: &AtomicBool) -> Received {
     got
 }
 
-#[test]
-fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
-    let prefix = Prefix::new("gateway");
-    let dir = tempfile::tempdir().unwrap();
-    let session = dir.path().join("s.ergo");
-    let s = session.to_str().unwrap();
+/// The simulator's paper tasks for `seconds`, noise-free, written to `dir`/s.ergo.
+fn simulated_session(prefix: &Prefix, dir: &std::path::Path, seconds: &str) -> std::path::PathBuf {
+    let session = dir.join("s.ergo");
     let made = ergostream(
-        &prefix,
+        prefix,
         &[
             "simulate",
             "--task",
             "paper-tasks",
             "--duration",
-            "6",
+            seconds,
             "--noise",
             "none",
             "--fast",
             "--out",
-            s,
+            session.to_str().unwrap(),
         ],
     )
     .stderr(Stdio::null())
     .status()
     .unwrap();
     assert!(made.success());
+    session
+}
+
+#[test]
+fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
+    let prefix = Prefix::new("gateway");
+    let dir = tempfile::tempdir().unwrap();
+    let session = simulated_session(&prefix, dir.path(), "6");
+    let s = session.to_str().unwrap();
     let config = dir.path().join("service.toml");
     let list: Vec<String> = (1..=SUBJECTS).map(|s| s.to_string()).collect();
     std::fs::write(
@@ -281,25 +287,8 @@ fn simulated_suits_and_calibration_requests_reach_their_subjects_through_the_gat
 fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died() {
     let prefix = Prefix::new("gwsub");
     let dir = tempfile::tempdir().unwrap();
-    let session = dir.path().join("s.ergo");
+    let session = simulated_session(&prefix, dir.path(), "3");
     let s = session.to_str().unwrap();
-    let made = ergostream(
-        &prefix,
-        &[
-            "simulate",
-            "--task",
-            "paper-tasks",
-            "--duration",
-            "3",
-            "--fast",
-            "--out",
-            s,
-        ],
-    )
-    .stderr(Stdio::null())
-    .status()
-    .unwrap();
-    assert!(made.success());
     let bad = ergostream(&prefix, &["subscribe", "imu", "--gateway", "no/slash"])
         .output()
         .unwrap();
