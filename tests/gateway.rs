@@ -322,7 +322,7 @@ fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died
         collect(sub.0.stderr.take().unwrap()),
     );
     wait_for("the subscriber", Duration::from_secs(20), || {
-        count(&err, "subscribed to gateway `g`") == 1
+        count(&err, "subscribed, waiting for frames on gateway `g`") == 1
     });
     let mut replay = Proc(
         ergostream(

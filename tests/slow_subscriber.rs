@@ -1,15 +1,17 @@
 //! A subscriber that stops reading (SIGSTOP for 10 s) loses frames itself and
 //! nothing else: the service keeps every frame and output, and another subscriber of the
-//! same topic receives them all. Its own test binary, so nothing else competes for the
-//! CPU while the subscribers keep up with the stream.
+//! same topic receives them all: on a subject's own topics and through a gateway. Its
+//! own test binary, so only these two light tests share the CPU while the subscribers
+//! keep up with the stream.
 
 mod common;
 
 use std::time::Duration;
 
 use common::procs::{
-    ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Prefix,
+    collect, ergostream, sigterm, spawn_collecting, subscribed, wait_exit, wait_for, Prefix, Proc,
 };
+use ergostream::ipc::{BUFFER_FRAMES, GATEWAY_BUFFER_SLICES};
 
 /// User + system CPU time of process `pid` so far, s.
 fn cpu_s(pid: u32) -> f64 {
@@ -37,12 +39,39 @@ fn sequences(lines: &common::procs::Lines) -> Vec<u64> {
 
 #[test]
 fn a_stopped_subscriber_loses_frames_only_for_itself() {
-    let prefix = Prefix::new("slowsub");
-    let (mut service, log) = start_service(&prefix, 1);
+    stopped_subscriber(&Prefix::new("slowsub"), &[], BUFFER_FRAMES);
+}
+
+/// The same through a gateway: the service serves its subject from gateway `g`'s
+/// stream, the subscribers read the subject from the gateway's loads (one slice per
+/// frame period with a single subject, so the buffer holds as many frames as slices).
+#[test]
+fn a_stopped_gateway_subscriber_loses_frames_only_for_itself() {
+    stopped_subscriber(&Prefix::new("slowgw"), &["--gateway", "g"], GATEWAY_BUFFER_SLICES);
+}
+
+/// Subject 1 served by `run` (with `extra` arguments, as every process here), two
+/// subscribers of its loads, one stopped for 10 s; `buffer`: the frames a subscriber's
+/// buffer holds.
+fn stopped_subscriber(prefix: &Prefix, extra: &[&str], buffer: usize) {
+    let with = |args: &[&'static str]| -> Vec<&str> { args.iter().chain(extra).copied().collect() };
+    let mut service = Proc(
+        ergostream(prefix, &with(&["run", "--subject-id", "1"]))
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let log = collect(service.0.stderr.take().unwrap());
+    wait_for("the service to start", Duration::from_secs(20), || {
+        log.lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("waiting for a still N-pose"))
+    });
     let subscriber = |name: &str| {
         let (p, out, err) = spawn_collecting(&mut ergostream(
-            &prefix,
-            &["subscribe", "loads", "--subject", "1", "--format", "jsonl"],
+            prefix,
+            &with(&["subscribe", "loads", "--subject", "1", "--format", "jsonl"]),
         ));
         wait_for(name, Duration::from_secs(20), || subscribed(&err));
         (p, out)
@@ -51,8 +80,8 @@ fn a_stopped_subscriber_loses_frames_only_for_itself() {
     let (mut stopped, stopped_out) = subscriber("the subscriber to stop");
     // 20 s of frames at 100 Hz (2 s still N-pose first).
     let (mut sim, _, _) = spawn_collecting(&mut ergostream(
-        &prefix,
-        &[
+        prefix,
+        &with(&[
             "simulate",
             "--task",
             "stoop-symmetric-far",
@@ -60,7 +89,7 @@ fn a_stopped_subscriber_loses_frames_only_for_itself() {
             "2000",
             "--noise",
             "none",
-        ],
+        ]),
     ));
     wait_for("outputs", Duration::from_secs(20), || {
         steady_out.lock().unwrap().len() >= 300
@@ -105,9 +134,10 @@ fn a_stopped_subscriber_loses_frames_only_for_itself() {
     assert_eq!(steady.len() as u64, outputs, "{log}");
     assert!(steady.windows(2).all(|w| w[1] == w[0] + 1));
     // The stopped one lost what outran its buffer during the 10 s (1 000 outputs at
-    // 100 Hz against a buffer of 64), and nothing before or after.
+    // 100 Hz against the buffer, less up to 36 for the stop's timing), and nothing
+    // before or after.
     let lost = outputs - stopped.len() as u64;
-    assert!(lost >= 900, "lost {lost} of {outputs}");
+    assert!(lost + 36 >= 1000 - buffer as u64, "lost {lost} of {outputs}");
     let gaps: Vec<(u64, u64)> = stopped
         .windows(2)
         .filter(|w| w[1] != w[0] + 1)

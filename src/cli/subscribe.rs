@@ -323,7 +323,7 @@ pub fn run(args: &SubscribeArgs) -> Result<()> {
             match &args.gateway {
                 Some(g) => {
                     let sub = GatewaySubscriber::<$ty>::new(&node, topic, g)?;
-                    status(&format!("subscribed to gateway `{g}`, waiting for frames"));
+                    status(&format!("subscribed, waiting for frames on gateway `{g}`"));
                     run_gateway_stream(&node, &sub, subject, $on)?
                 }
                 None => {
