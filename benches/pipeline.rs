@@ -4,9 +4,11 @@
 //! and from the pelvis (`pipeline_frame_<filter>_pelvis`). Frames come from the
 //! simulator with typical noise (stoop-asymmetric-close), replayed with increasing
 //! sequence numbers. Then the stages alone, the loads stage from each root among them,
-//! and the ergonomics stage with and without a scored sample. Last, `pipeline_subjects/N`:
-//! one frame for each of N calibrated subjects' pipelines in turn (the working set of a
-//! service worker with N subjects), reported per subject-frame.
+//! and the ergonomics stage with and without a scored sample. Last, `pipeline_subjects/N`
+//! and `pipeline_subjects_cold[_prefetch]/N`: one frame for each of N calibrated
+//! subjects' pipelines in turn (the working set of a service worker with N subjects),
+//! with warm and with flushed caches, the latter with and without prefetching the next
+//! subject's state, reported per subject-frame.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ergostream::model::layout::SensorLayout;
@@ -187,41 +189,100 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-/// One frame for each of N subjects in turn, each at another point of the frames (as
-/// `replay --fan-out` sends them); per subject-frame through [`Throughput::Elements`].
-fn subjects(c: &mut Criterion) {
-    let (model, frames) = frames();
-    let mut group = c.benchmark_group("pipeline_subjects");
-    group.sample_size(20);
-    for n in [1usize, 10, 100, 1000] {
-        let mut pipelines: Vec<SubjectPipeline> = (0..n)
-            .map(|_| SubjectPipeline::new(&model, PipelineConfig::default()).unwrap())
-            .collect();
-        for p in &mut pipelines {
-            for f in &frames[..150] {
-                p.process(&model, f).unwrap();
+/// N calibrated pipelines, each fed the frames of the calibration first.
+fn calibrated(model: &ergostream::model::Model, frames: &[ImuFrame], n: usize) -> Vec<SubjectPipeline> {
+    let mut pipelines: Vec<SubjectPipeline> = (0..n)
+        .map(|_| SubjectPipeline::new(model, PipelineConfig::default()).unwrap())
+        .collect();
+    for p in &mut pipelines {
+        for f in &frames[..CALIBRATION_FRAMES] {
+            p.process(model, f).unwrap();
+        }
+    }
+    pipelines
+}
+
+/// Frames each pipeline takes before the measured ones (its still N-pose among them).
+const CALIBRATION_FRAMES: usize = 150;
+
+/// One round: frame `k` for each pipeline, subject j's taken at another point of the
+/// moving frames (as `replay --fan-out` sends them); with `prefetch`, each subject's
+/// state is prefetched while the one before it is processed (as the service does).
+fn round(
+    model: &ergostream::model::Model,
+    frames: &[ImuFrame],
+    pipelines: &mut [SubjectPipeline],
+    k: u64,
+    prefetch: bool,
+    out: &mut (JointFrame, LoadFrame),
+) -> f64 {
+    let (n, moving) = (pipelines.len(), frames.len() - CALIBRATION_FRAMES);
+    for j in 0..n {
+        if prefetch {
+            if let Some(next) = pipelines.get(j + 1) {
+                next.prefetch();
             }
         }
-        let moving = frames.len() - 150;
-        let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
-        let mut k: u64 = 1000;
-        group.throughput(Throughput::Elements(n as u64));
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
-            b.iter(|| {
-                for (j, p) in pipelines.iter_mut().enumerate() {
-                    let mut f = frames[150 + (k as usize + j * moving / n) % moving];
-                    f.sequence = k;
-                    f.timestamp_ns = k * 10_000_000;
-                    if p.process(&model, black_box(&f)).unwrap() == Outcome::Output {
-                        fill_outputs(&model, p, &f, &mut jf, &mut lf);
-                    }
-                }
-                k += 1;
-                black_box(lf.l5s1_compression_n)
-            })
-        });
+        let p = &mut pipelines[j];
+        let mut f = frames[CALIBRATION_FRAMES + (k as usize + j * moving / n) % moving];
+        f.sequence = k;
+        f.timestamp_ns = k * 10_000_000;
+        if p.process(model, black_box(&f)).unwrap() == Outcome::Output {
+            fill_outputs(model, p, &f, &mut out.0, &mut out.1);
+        }
     }
-    group.finish();
+    out.1.l5s1_compression_n
+}
+
+/// One frame for each of N subjects in turn, per subject-frame through
+/// [`Throughput::Elements`]: `pipeline_subjects/N` back to back (the state of few
+/// subjects stays in the caches); `pipeline_subjects_cold/N` with the caches flushed
+/// before each round (as in a service, whose workers visit a subject once per 10 ms
+/// frame period with other work in between; only the round is timed), and
+/// `pipeline_subjects_cold_prefetch/N` the same with the next subject's state
+/// prefetched.
+fn subjects(c: &mut Criterion) {
+    let (model, frames) = frames();
+    // Larger than the last-level cache (32 MB on the machine of the README's figures).
+    let mut flush = vec![0u64; 64 << 17];
+    for (name, cold, prefetch) in [
+        ("pipeline_subjects", false, false),
+        ("pipeline_subjects_cold", true, false),
+        ("pipeline_subjects_cold_prefetch", true, true),
+    ] {
+        let mut group = c.benchmark_group(name);
+        group.sample_size(20);
+        // Cold, the flush (about 10 ms) outweighs the round of fewer subjects.
+        let counts: &[usize] = if cold { &[100, 1000] } else { &[1, 10, 100, 1000] };
+        if cold {
+            group.measurement_time(std::time::Duration::from_secs(3));
+        }
+        for &n in counts {
+            let mut pipelines = calibrated(&model, &frames, n);
+            let mut out = (JointFrame::default(), LoadFrame::default());
+            let mut k: u64 = 1000;
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_function(BenchmarkId::from_parameter(n), |b| {
+                b.iter_custom(|rounds| {
+                    let mut total = std::time::Duration::ZERO;
+                    for _ in 0..rounds {
+                        if cold {
+                            for x in flush.iter_mut() {
+                                *x = x.wrapping_add(1);
+                            }
+                            black_box(&flush);
+                        }
+                        let start = std::time::Instant::now();
+                        black_box(round(&model, &frames, &mut pipelines, k, prefetch, &mut out));
+                        total += start.elapsed();
+                        k += 1;
+                    }
+                    total
+                })
+            });
+        }
+        group.finish();
+    }
 }
 
 criterion_group!(benches, bench, subjects);

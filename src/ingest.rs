@@ -346,8 +346,11 @@ where
     let mut handler = Handler { on, failure: None };
     let (mut live, mut seen, mut stopped) = (false, false, false);
     let mut last_ns = 0;
+    // A publisher died and the subject has not had a frame since.
+    let mut death_pending = false;
     let mut on_wake = |id: WaitSetAttachmentId<ipc::Service>| {
-        let mut died = sub.drain_events();
+        let died = sub.drain_events();
+        let mut frames = 0;
         loop {
             let slice = match sub.receive() {
                 Ok(Some(slice)) => slice,
@@ -361,6 +364,7 @@ where
             for v in slice.values().iter().filter(|v| v.subject() == subject) {
                 last_ns = crate::clock::monotonic_ns();
                 seen = true;
+                frames += 1;
                 if !live {
                     live = true;
                     if handler.call::<T>(StreamEvent::Live) {
@@ -374,6 +378,13 @@ where
                 }
             }
         }
+        // Frames after a death reported in an earlier wake: it was another subject's
+        // publisher (frames taken in the same wake may predate the death).
+        if died {
+            death_pending = true;
+        } else if frames > 0 {
+            death_pending = false;
+        }
         let silent_ns = crate::clock::monotonic_ns().saturating_sub(last_ns);
         if id.has_event_from(&tick) && live && silent_ns > SOURCE_LOST_AFTER.as_nanos() as u64 {
             live = false;
@@ -382,10 +393,10 @@ where
                 return CallbackProgression::Stop;
             }
             crate::ipc::sweep_dead_nodes(node);
-            died |= sub.drain_events();
+            death_pending |= sub.drain_events();
         }
-        // A death while the subject's frames still flow was another subject's publisher.
-        if died && seen && silent_ns > GATEWAY_LOST_CHECK.as_nanos() as u64 {
+        if death_pending && seen && silent_ns > GATEWAY_LOST_CHECK.as_nanos() as u64 {
+            death_pending = false;
             live = false;
             if handler.call::<T>(StreamEvent::Died) {
                 stopped = true;
