@@ -5,10 +5,9 @@
 //! simulator with typical noise (stoop-asymmetric-close), replayed with increasing
 //! sequence numbers. Then the stages alone, the loads stage from each root among them,
 //! and the ergonomics stage with and without a scored sample. Last, `pipeline_subjects/N`
-//! and `pipeline_subjects_cold[_prefetch]/N`: one frame for each of N calibrated
-//! subjects' pipelines in turn (the working set of a service worker with N subjects),
-//! with warm and with flushed caches, the latter with and without prefetching the next
-//! subject's state, reported per subject-frame.
+//! and `pipeline_subjects_cold/N`: one frame for each of N calibrated subjects'
+//! pipelines in turn (the working set of a service worker with N subjects), with warm
+//! and with flushed caches, reported per subject-frame.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ergostream::model::layout::SensorLayout;
@@ -206,24 +205,16 @@ fn calibrated(model: &ergostream::model::Model, frames: &[ImuFrame], n: usize) -
 const CALIBRATION_FRAMES: usize = 150;
 
 /// One round: frame `k` for each pipeline, subject j's taken at another point of the
-/// moving frames (as `replay --fan-out` sends them); with `prefetch`, each subject's
-/// state is prefetched while the one before it is processed (as the service does).
+/// moving frames (as `replay --fan-out` sends them).
 fn round(
     model: &ergostream::model::Model,
     frames: &[ImuFrame],
     pipelines: &mut [SubjectPipeline],
     k: u64,
-    prefetch: bool,
     out: &mut (JointFrame, LoadFrame),
 ) -> f64 {
     let (n, moving) = (pipelines.len(), frames.len() - CALIBRATION_FRAMES);
-    for j in 0..n {
-        if prefetch {
-            if let Some(next) = pipelines.get(j + 1) {
-                next.prefetch();
-            }
-        }
-        let p = &mut pipelines[j];
+    for (j, p) in pipelines.iter_mut().enumerate() {
         let mut f = frames[CALIBRATION_FRAMES + (k as usize + j * moving / n) % moving];
         f.sequence = k;
         f.timestamp_ns = k * 10_000_000;
@@ -238,18 +229,12 @@ fn round(
 /// [`Throughput::Elements`]: `pipeline_subjects/N` back to back (the state of few
 /// subjects stays in the caches); `pipeline_subjects_cold/N` with the caches flushed
 /// before each round (as in a service, whose workers visit a subject once per 10 ms
-/// frame period with other work in between; only the round is timed), and
-/// `pipeline_subjects_cold_prefetch/N` the same with the next subject's state
-/// prefetched.
+/// frame period with other work in between; only the round is timed).
 fn subjects(c: &mut Criterion) {
     let (model, frames) = frames();
     // Larger than the last-level cache (32 MB on the machine of the README's figures).
     let mut flush = vec![0u64; 64 << 17];
-    for (name, cold, prefetch) in [
-        ("pipeline_subjects", false, false),
-        ("pipeline_subjects_cold", true, false),
-        ("pipeline_subjects_cold_prefetch", true, true),
-    ] {
+    for (name, cold) in [("pipeline_subjects", false), ("pipeline_subjects_cold", true)] {
         let mut group = c.benchmark_group(name);
         group.sample_size(20);
         // Cold, the flush (about 10 ms) outweighs the round of fewer subjects.
@@ -273,7 +258,7 @@ fn subjects(c: &mut Criterion) {
                             black_box(&flush);
                         }
                         let start = std::time::Instant::now();
-                        black_box(round(&model, &frames, &mut pipelines, k, prefetch, &mut out));
+                        black_box(round(&model, &frames, &mut pipelines, k, &mut out));
                         total += start.elapsed();
                         k += 1;
                     }

@@ -42,7 +42,6 @@ pub mod ingest;
 pub mod ipc;
 pub mod model;
 pub mod pipeline;
-pub mod prefetch;
 pub mod scores;
 pub mod service;
 pub mod session;

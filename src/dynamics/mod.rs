@@ -101,13 +101,6 @@ pub struct State {
 }
 
 impl State {
-    /// Prefetches the joint vectors ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        crate::prefetch::slice(&self.q);
-        crate::prefetch::slice(&self.qd);
-        crate::prefetch::slice(&self.qdd);
-    }
-
     /// Neutral pose, at rest, standing on a flat right foot.
     pub fn new(model: &Model) -> Self {
         let nv = model.nv();
@@ -150,21 +143,6 @@ pub struct Data {
 }
 
 impl Data {
-    /// Prefetches the buffers ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        use crate::prefetch::slice;
-        slice(&self.theta);
-        slice(&self.sin_theta);
-        slice(&self.cos_theta);
-        slice(&self.omega);
-        slice(&self.omega_dot);
-        slice(&self.acc);
-        slice(&self.force);
-        slice(&self.moment);
-        slice(&self.tau);
-        slice(&self.named);
-    }
-
     pub fn new(model: &Model) -> Self {
         let n = model.n_frames();
         let z = Vector3::zeros();

@@ -255,18 +255,6 @@ pub struct AngleSolver {
 }
 
 impl AngleSolver {
-    /// Prefetches the solver's buffers ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        use crate::prefetch::slice;
-        slice(&self.world_from_model_frame);
-        slice(&self.model_omega_in_world);
-        slice(&self.axes_in_world);
-        slice(&self.residual);
-        slice(&self.gimbal_locked);
-        slice(&self.held);
-        slice(&self.assumed);
-    }
-
     pub fn new(model: &Model, plan: AnglePlan) -> Self {
         let n = plan.n_groups();
         AngleSolver {

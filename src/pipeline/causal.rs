@@ -34,17 +34,6 @@ pub struct CausalFilter {
 }
 
 impl CausalFilter {
-    /// Prefetches the filters' state and outputs ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        self.angles.prefetch();
-        self.rates.prefetch();
-        self.base.prefetch();
-        self.angle_out
-            .iter()
-            .chain(&self.rate_out)
-            .for_each(|v| crate::prefetch::slice(v));
-    }
-
     pub fn new(model: &Model, filter: FilterChoice, rate_hz: f64, root: Root) -> Result<Self, FilterError> {
         let nv = model.nv();
         let angles = ChannelFilter::new(filter.kind, nv, rate_hz)?;

@@ -226,26 +226,6 @@ pub struct ChannelFilter {
 }
 
 impl ChannelFilter {
-    /// Prefetches the filter's state ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        use crate::prefetch::slice;
-        match &self.core {
-            Core::Butterworth {
-                sections,
-                state,
-                history,
-            } => {
-                slice(sections);
-                slice(state);
-                slice(history);
-            }
-            Core::SavitzkyGolay { weights, ring, .. } => {
-                weights.iter().for_each(|w| slice(w));
-                slice(ring);
-            }
-        }
-    }
-
     pub fn new(kind: FilterKind, channels: usize, rate_hz: f64) -> Result<Self, FilterError> {
         if rate_hz.is_nan() || rate_hz <= 0.0 {
             return Err(FilterError::Rate(rate_hz));

@@ -224,11 +224,6 @@ pub struct HeadingStage {
 }
 
 impl HeadingStage {
-    /// Prefetches the sensor pairs ([`crate::prefetch`]; the rest is inline).
-    pub fn prefetch(&self) {
-        crate::prefetch::slice(&self.edges);
-    }
-
     /// The stage for a suit of `layout` at `rate_hz`.
     pub fn new(model: &Model, mode: HeadingMode, layout: SensorLayout, rate_hz: f64) -> Self {
         let period_s = 1.0 / rate_hz;

@@ -33,12 +33,6 @@ pub struct RawKinematics {
 }
 
 impl RawKinematics {
-    /// Prefetches the joint vectors ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        crate::prefetch::slice(&self.q);
-        crate::prefetch::slice(&self.qd);
-    }
-
     /// Zero angles and rates; until the root's sensor is seen, a flat right foot at
     /// rest (gravity up, frame 0; [`Kinematics::start_at_n_pose`] puts any root at
     /// rest in the N-pose).
@@ -88,18 +82,6 @@ pub struct Kinematics {
 }
 
 impl Kinematics {
-    /// Prefetches what a frame reads: the solver's buffers and the last measured
-    /// orientations and rates ([`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        use crate::prefetch::slice;
-        self.solver.prefetch();
-        slice(&self.frame_sites);
-        slice(&self.derived);
-        slice(&self.measured);
-        slice(&self.world_from_segment);
-        slice(&self.omega_in_world);
-    }
-
     /// The stage for a suit of `layout` (its pelvis sensor given; see
     /// [`SensorLayout::require_pelvis`]), its base sensor that of `root`.
     pub fn new(

@@ -401,18 +401,6 @@ impl SubjectPipeline {
         })
     }
 
-    /// Prefetches the state the next frame reads and writes ([`crate::prefetch`]): call
-    /// it for the subject after the one being processed.
-    pub fn prefetch(&self) {
-        crate::prefetch::value(self);
-        self.kinematics.prefetch();
-        self.raw.prefetch();
-        self.filter.prefetch();
-        self.state.prefetch();
-        self.data.prefetch();
-        self.headings.prefetch();
-    }
-
     /// Calibrate again at the next still N-pose (the current calibration stays in use
     /// until then).
     pub fn request_calibration(&mut self) {

@@ -354,28 +354,19 @@ fn wake(
             while let Some(slice) = imu.receive().map_err(ipc)? {
                 let origin = Some(slice.origin());
                 let now_ns = monotonic_ns();
-                // Each of the shard's frames is processed after the next one's subject
-                // state has been prefetched.
-                let (mut values, mut pending) = (slice.values().iter(), None);
-                loop {
-                    let next = values.by_ref().find_map(|f| s.task(f.subject_id).map(|i| (i, f)));
-                    if let Some((i, _)) = next {
-                        s.tasks[i].prefetch();
+                for frame in slice.values() {
+                    let Some(i) = s.task(frame.subject_id) else {
+                        continue;
+                    };
+                    let t = &mut s.tasks[i];
+                    if !s.live[i] {
+                        s.live[i] = true;
+                        t.live();
                     }
-                    if let Some((i, frame)) = std::mem::replace(&mut pending, next) {
-                        let t = &mut s.tasks[i];
-                        if !s.live[i] {
-                            s.live[i] = true;
-                            t.live();
-                        }
-                        s.last_frame_ns[i] = now_ns;
-                        s.attached[i] = true;
-                        t.frame(model, frame, origin, now_ns, out)
-                            .map_err(|e| failed(t.subject, e))?;
-                    }
-                    if pending.is_none() {
-                        break;
-                    }
+                    s.last_frame_ns[i] = now_ns;
+                    s.attached[i] = true;
+                    t.frame(model, frame, origin, now_ns, out)
+                        .map_err(|e| failed(t.subject, e))?;
                 }
                 drop(slice);
                 out.flush().map_err(ipc)?;

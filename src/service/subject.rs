@@ -169,12 +169,6 @@ impl SubjectTask {
         }
     }
 
-    /// Prefetches the pipeline's state ([`crate::prefetch`]): for the subject whose
-    /// frame comes after the one being processed.
-    pub fn prefetch(&self) {
-        self.pipeline.prefetch();
-    }
-
     /// One IMU frame from `origin`, received at `now_ns` (CLOCK_MONOTONIC).
     pub fn frame(
         &mut self,
