@@ -77,6 +77,29 @@ fn simulated_session(prefix: &Prefix, dir: &std::path::Path, seconds: &str) -> s
     session
 }
 
+/// `replay` of `session` in a loop as `subjects` subjects (1 on) on gateway `gateway`.
+fn fan_out(prefix: &Prefix, session: &str, subjects: &str, gateway: &str) -> Proc {
+    Proc(
+        ergostream(
+            prefix,
+            &[
+                "replay",
+                session,
+                "--fan-out",
+                subjects,
+                "--subject",
+                "1",
+                "--gateway",
+                gateway,
+                "--loop",
+            ],
+        )
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap(),
+    )
+}
+
 #[test]
 fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
     let prefix = Prefix::new("gateway");
@@ -115,25 +138,7 @@ fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
     });
     // One subject more than the service serves: its frames are reported, not served.
     let fan = (SUBJECTS + 1).to_string();
-    let mut replay = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "replay",
-                s,
-                "--fan-out",
-                &fan,
-                "--subject",
-                "1",
-                "--gateway",
-                "floor-1",
-                "--loop",
-            ],
-        )
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap(),
-    );
+    let mut replay = fan_out(&prefix, s, &fan, "floor-1");
     // Each subject starts at another point of the session and calibrates at its still
     // N-pose, at the latest one pass (6 s) later.
     wait_for("every subject calibrated", Duration::from_secs(60), || {
@@ -324,25 +329,7 @@ fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died
     wait_for("the subscriber", Duration::from_secs(20), || {
         count(&err, "subscribed, waiting for frames on gateway `g`") == 1
     });
-    let mut replay = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "replay",
-                s,
-                "--fan-out",
-                "3",
-                "--subject",
-                "1",
-                "--gateway",
-                "g",
-                "--loop",
-            ],
-        )
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap(),
-    );
+    let mut replay = fan_out(&prefix, s, "3", "g");
     wait_for("200 frames of subject 2", Duration::from_secs(30), || {
         out.lock().unwrap().len() >= 200
     });

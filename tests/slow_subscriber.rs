@@ -9,7 +9,7 @@ mod common;
 use std::time::Duration;
 
 use common::procs::{
-    collect, ergostream, sigterm, spawn_collecting, subscribed, wait_exit, wait_for, Prefix, Proc,
+    ergostream, sigterm, spawn_collecting, start_service_with, subscribed, wait_exit, wait_for, Prefix,
 };
 use ergostream::ipc::{BUFFER_FRAMES, GATEWAY_BUFFER_SLICES};
 
@@ -55,19 +55,7 @@ fn a_stopped_gateway_subscriber_loses_frames_only_for_itself() {
 /// buffer holds.
 fn stopped_subscriber(prefix: &Prefix, extra: &[&str], buffer: usize) {
     let with = |args: &[&'static str]| -> Vec<&str> { args.iter().chain(extra).copied().collect() };
-    let mut service = Proc(
-        ergostream(prefix, &with(&["run", "--subject-id", "1"]))
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let log = collect(service.0.stderr.take().unwrap());
-    wait_for("the service to start", Duration::from_secs(20), || {
-        log.lock()
-            .unwrap()
-            .iter()
-            .any(|l| l.contains("waiting for a still N-pose"))
-    });
+    let (mut service, log) = start_service_with(prefix, 1, extra);
     let subscriber = |name: &str| {
         let (p, out, err) = spawn_collecting(&mut ergostream(
             prefix,

@@ -123,8 +123,19 @@ pub fn sigterm(p: &Proc) {
 /// Starts `ergostream run` for one subject and waits until it serves; returns the
 /// process and its log.
 pub fn start_service(prefix: &Prefix, subject: u32) -> (Proc, Lines) {
+    start_service_with(prefix, subject, &[])
+}
+
+/// As [`start_service`], with `extra` arguments for `run`.
+pub fn start_service_with(prefix: &Prefix, subject: u32, extra: &[&str]) -> (Proc, Lines) {
+    let id = subject.to_string();
+    let args: Vec<&str> = ["run", "--subject-id", &id]
+        .iter()
+        .chain(extra)
+        .copied()
+        .collect();
     let mut run = Proc(
-        ergostream(prefix, &["run", "--subject-id", &subject.to_string()])
+        ergostream(prefix, &args)
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap(),
