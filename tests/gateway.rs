@@ -77,6 +77,17 @@ fn simulated_session(prefix: &Prefix, dir: &std::path::Path, seconds: &str) -> s
     session
 }
 
+/// `args` (with `--gateway no/slash`) fail, naming the bad name.
+fn refuses_a_bad_gateway_name(prefix: &Prefix, args: &[&str]) {
+    let bad = ergostream(prefix, args).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--gateway `no/slash`: not a gateway name"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
+
 /// `replay` of `session` in a loop as `subjects` subjects (1 on) on gateway `gateway`.
 fn fan_out(prefix: &Prefix, session: &str, subjects: &str, gateway: &str) -> Proc {
     Proc(
@@ -225,15 +236,7 @@ fn simulated_suits_and_calibration_requests_reach_their_subjects_through_the_gat
     .status()
     .unwrap();
     assert!(sent.success());
-    let bad = ergostream(&prefix, &["send", "--gateway", "no/slash", "calibrate"])
-        .output()
-        .unwrap();
-    assert!(!bad.status.success());
-    assert!(
-        String::from_utf8_lossy(&bad.stderr).contains("--gateway `no/slash`: not a gateway name"),
-        "{}",
-        String::from_utf8_lossy(&bad.stderr)
-    );
+    refuses_a_bad_gateway_name(&prefix, &["send", "--gateway", "no/slash", "calibrate"]);
     wait_for("the request", Duration::from_secs(10), || {
         log.lock()
             .unwrap()
@@ -294,15 +297,7 @@ fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died
     let dir = tempfile::tempdir().unwrap();
     let session = simulated_session(&prefix, dir.path(), "3");
     let s = session.to_str().unwrap();
-    let bad = ergostream(&prefix, &["subscribe", "imu", "--gateway", "no/slash"])
-        .output()
-        .unwrap();
-    assert!(!bad.status.success());
-    assert!(
-        String::from_utf8_lossy(&bad.stderr).contains("--gateway `no/slash`: not a gateway name"),
-        "{}",
-        String::from_utf8_lossy(&bad.stderr)
-    );
+    refuses_a_bad_gateway_name(&prefix, &["subscribe", "imu", "--gateway", "no/slash"]);
     let mut sub = Proc(
         ergostream(
             &prefix,
