@@ -207,8 +207,9 @@ enum Core {
     },
     SavitzkyGolay {
         weights: [Vec<f64>; 3],
-        /// `window` samples per channel, a ring starting at `head`, stored twice over
-        /// (`2 window` values) so that the window is always one contiguous run.
+        /// The last `window` samples, one row of all channels per sample (time-major,
+        /// so a sample is one contiguous write and the weighted sums run across the
+        /// channels); `head` is the row of the oldest.
         ring: Vec<f64>,
         head: usize,
     },
@@ -251,7 +252,7 @@ impl ChannelFilter {
                 let half_window = half_window as usize;
                 let weights = savitzky_golay_weights(half_window);
                 Core::SavitzkyGolay {
-                    ring: vec![0.0; 2 * weights[0].len() * channels],
+                    ring: vec![0.0; weights[0].len() * channels],
                     weights,
                     head: 0,
                 }
@@ -299,14 +300,10 @@ impl ChannelFilter {
         scratch_acc: &mut [f64],
     ) {
         if let Core::SavitzkyGolay { weights, ring, head } = &mut self.core {
-            let n = weights[0].len();
             let prime = !self.primed;
             self.primed = true;
-            for c in 0..self.channels {
-                let window = ring_push(&mut ring[2 * c * n..2 * (c + 1) * n], *head, x[c], prime);
-                value[c] = window.iter().zip(&weights[0]).map(|(s, w)| s * w).sum();
-            }
-            *head = (*head + 1) % n;
+            ring_push(ring, head, &x[..self.channels], prime);
+            weighted_sum(ring, *head, &weights[0], &mut value[..self.channels]);
         } else {
             self.push(x, value, scratch_rate, scratch_acc);
         }
@@ -341,38 +338,44 @@ impl ChannelFilter {
                 }
             }
             Core::SavitzkyGolay { weights, ring, head } => {
-                let n = weights[0].len();
-                for c in 0..self.channels {
-                    let window = ring_push(&mut ring[2 * c * n..2 * (c + 1) * n], *head, x[c], prime);
-                    let (mut v, mut d, mut a) = (0.0, 0.0, 0.0);
-                    for (((&s, w0), w1), w2) in
-                        window.iter().zip(&weights[0]).zip(&weights[1]).zip(&weights[2])
-                    {
-                        v += w0 * s;
-                        d += w1 * s;
-                        a += w2 * s;
-                    }
-                    value[c] = v;
-                    rate[c] = d / dt;
-                    acc[c] = a / (dt * dt);
+                let c = self.channels;
+                ring_push(ring, head, &x[..c], prime);
+                weighted_sum(ring, *head, &weights[0], &mut value[..c]);
+                weighted_sum(ring, *head, &weights[1], &mut rate[..c]);
+                weighted_sum(ring, *head, &weights[2], &mut acc[..c]);
+                for (r, a) in rate[..c].iter_mut().zip(&mut acc[..c]) {
+                    *r /= dt;
+                    *a /= dt * dt;
                 }
-                *head = (*head + 1) % n;
             }
         }
     }
 }
 
-/// Writes `x` at `head` of one channel's doubled ring (filling it with `x` when
-/// `prime`) and returns the window, oldest sample first.
-fn ring_push(r: &mut [f64], head: usize, x: f64, prime: bool) -> &[f64] {
+/// Writes the sample `x` (one value per channel) over the oldest row of a time-major
+/// ring (over every row when `prime`); `head` moves on to the new oldest row.
+fn ring_push(ring: &mut [f64], head: &mut usize, x: &[f64], prime: bool) {
+    let channels = x.len();
     if prime {
-        r.fill(x);
+        for row in ring.chunks_exact_mut(channels) {
+            row.copy_from_slice(x);
+        }
     }
-    let n = r.len() / 2;
-    r[head] = x;
-    r[head + n] = x;
-    // The oldest sample sits just after the newest; its copies continue the run.
-    &r[head + 1..head + 1 + n]
+    ring[*head * channels..(*head + 1) * channels].copy_from_slice(x);
+    *head = (*head + 1) % (ring.len() / channels);
+}
+
+/// `out[c] = sum_k weights[k] sample_k[c]` over the ring's rows, oldest (`head`) first;
+/// each channel summed in that order, as a dot product of its window would be.
+fn weighted_sum(ring: &[f64], head: usize, weights: &[f64], out: &mut [f64]) {
+    let (channels, n) = (out.len(), weights.len());
+    out.fill(0.0);
+    for (k, w) in weights.iter().enumerate() {
+        let row = (head + k) % n;
+        for (o, s) in out.iter_mut().zip(&ring[row * channels..(row + 1) * channels]) {
+            *o += w * s;
+        }
+    }
 }
 
 /// One sample through a cascade in transposed direct form II; returns its output.
