@@ -85,6 +85,11 @@ fn rotation_angle(m: &Matrix3<f64>) -> f64 {
 
 /// `a` moved into [-pi, pi] by whole turns.
 fn wrap(a: f64) -> f64 {
+    // Most calls take a frame-to-frame difference, already inside (and `round` is a
+    // library call on the baseline x86-64).
+    if a.abs() < std::f64::consts::PI {
+        return a;
+    }
     a - std::f64::consts::TAU * (a / std::f64::consts::TAU).round()
 }
 
@@ -301,33 +306,48 @@ impl AngleSolver {
                     if !held {
                         locked = solve_three(&m, g.twist, [g.vars[0], g.vars[1], g.vars[2]], q);
                     }
-                    let r1 = rot_z(q[g.vars[0]]) * rot_x_quarter(s2);
-                    let r2 = r1 * rot_z(o2 + q[g.vars[1]]) * rot_x_quarter(s3);
-                    // Away from gimbal lock three angles fit any rotation exactly.
-                    let chain = if held || locked {
-                        r2 * rot_z(o3 + q[g.vars[2]])
+                    if held || locked {
+                        let r1 = rot_z(q[g.vars[0]]) * rot_x_quarter(s2);
+                        let r2 = r1 * rot_z(o2 + q[g.vars[1]]) * rot_x_quarter(s3);
+                        (
+                            r2 * rot_z(o3 + q[g.vars[2]]),
+                            [
+                                base * Vector3::z(),
+                                base * r1 * Vector3::z(),
+                                base * r2 * Vector3::z(),
+                            ],
+                        )
                     } else {
-                        m
-                    };
-                    (
-                        chain,
-                        [
-                            base * Vector3::z(),
-                            base * r1 * Vector3::z(),
-                            base * r2 * Vector3::z(),
-                        ],
-                    )
+                        // Away from gimbal lock three angles fit any rotation exactly:
+                        // the chain is `m`, the middle axis `Rz(q1) Rx(a2) z` and the
+                        // last `m z` (the last factor turns about z).
+                        let (s, c) = q[g.vars[0]].sin_cos();
+                        (
+                            m,
+                            [
+                                base * Vector3::z(),
+                                base * Vector3::new(s2 * s, -s2 * c, 0.0),
+                                base * m.column(2),
+                            ],
+                        )
+                    }
                 }
             };
             self.gimbal_locked[gi] = locked;
             self.held[gi] = held;
-            self.residual[gi] = if held || (g.vars.len() == 3 && !locked) {
+            let exact = !held && g.vars.len() == 3 && !locked;
+            self.residual[gi] = if held || exact {
                 0.0
             } else {
                 rotation_angle(&(chain.transpose() * m))
             };
             self.axes_in_world[gi] = axes;
-            self.world_from_model_frame[g.child] = base * chain * g.suffix;
+            // An exact fit reproduces the measurement.
+            self.world_from_model_frame[g.child] = if exact {
+                world_from_frame[g.child]
+            } else {
+                base * chain * g.suffix
+            };
         }
     }
 
