@@ -188,11 +188,10 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-/// N calibrated pipelines, each fed the frames of the calibration first.
+/// N calibrated pipelines (sharing their constants, as a service worker's), each fed
+/// the frames of the calibration first.
 fn calibrated(model: &ergostream::model::Model, frames: &[ImuFrame], n: usize) -> Vec<SubjectPipeline> {
-    let mut pipelines: Vec<SubjectPipeline> = (0..n)
-        .map(|_| SubjectPipeline::new(model, PipelineConfig::default()).unwrap())
-        .collect();
+    let mut pipelines = SubjectPipeline::many(model, PipelineConfig::default(), n).unwrap();
     for p in &mut pipelines {
         for f in &frames[..CALIBRATION_FRAMES] {
             p.process(model, f).unwrap();

@@ -317,10 +317,9 @@ fn pipeline_cost_us(session: &Path, subjects: usize, seconds: f64) -> Result<f64
     let model = crate::model::spec::BodySpec::default()
         .build()
         .map_err(|e| fail(e.to_string()))?;
-    let mut pipelines = (0..subjects)
-        .map(|_| crate::pipeline::SubjectPipeline::new(&model, crate::pipeline::PipelineConfig::default()))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| fail(e.to_string()))?;
+    let mut pipelines =
+        crate::pipeline::SubjectPipeline::many(&model, crate::pipeline::PipelineConfig::default(), subjects)
+            .map_err(|e| fail(e.to_string()))?;
     let (mut joints, mut loads) = (JointFrame::default(), LoadFrame::default());
     let frames = &recorded.frames;
     let (span_seq, span_ns) = (

@@ -728,3 +728,36 @@ fn the_pelvis_root_refuses_a_waist_without_free_acceleration() {
     let (ok, err) = analyze("right-foot");
     assert!(ok, "{err}");
 }
+
+/// Pipelines that share their constants (as a service worker's subjects do) compute
+/// what a pipeline on its own computes, to the bit, frame by frame.
+#[test]
+fn pipelines_sharing_their_constants_compute_the_same_outputs() {
+    let args = SimConfig::offline("stoop-asymmetric-close", Noise::Typical, 2, BodySpec::default());
+    let mut session = Session::new(&args).unwrap();
+    let model = session.model.clone();
+    let mut alone = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+    let mut shared = SubjectPipeline::many(&model, PipelineConfig::default(), 3).unwrap();
+    assert!(shared[2].shares_constants_with(&shared[0]));
+    assert!(!alone.shares_constants_with(&shared[0]));
+    let mut outputs = 0;
+    for k in 0..600u64 {
+        let Some(frame) = session.step(0, k, k * 10_000_000).unwrap().0 else {
+            continue;
+        };
+        let a = alone.process(&model, &frame).unwrap();
+        for p in shared.iter_mut() {
+            assert_eq!(p.process(&model, &frame).unwrap(), a, "frame {k}");
+            assert_eq!(p.state.q, alone.state.q, "frame {k}: angles");
+            assert_eq!(p.state.qd, alone.state.qd, "frame {k}: rates");
+            assert_eq!(p.data.named, alone.data.named, "frame {k}: named outputs");
+            assert_eq!(
+                p.compression_n.to_bits(),
+                alone.compression_n.to_bits(),
+                "frame {k}"
+            );
+        }
+        outputs += usize::from(a == Outcome::Output);
+    }
+    assert!(outputs > 300, "{outputs} outputs");
+}

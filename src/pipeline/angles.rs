@@ -11,6 +11,8 @@
 //! the least-squares angle about its axis; the remainder of the measured rotation goes
 //! on down the chain and its size is the joint's residual.
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::model::Model;
@@ -31,7 +33,7 @@ pub enum PlanError {
     },
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 struct Group {
     parent: usize,
     child: usize,
@@ -46,9 +48,11 @@ struct Group {
 }
 
 /// How to get every joint angle from the orientations of a set of measured frames.
-#[derive(Debug, Clone)]
+/// Clones share the groups (read every frame: many subjects' solvers then read one
+/// copy).
+#[derive(Debug, Clone, PartialEq)]
 pub struct AnglePlan {
-    groups: Vec<Group>,
+    groups: Arc<[Group]>,
     /// Frames whose orientation must be given, base (0) first.
     pub measured: Vec<usize>,
 }
@@ -180,7 +184,15 @@ impl AnglePlan {
                 twist,
             });
         }
-        Ok(AnglePlan { groups, measured })
+        Ok(AnglePlan {
+            groups: groups.into(),
+            measured,
+        })
+    }
+
+    /// Whether `other` is a clone of this plan (reads the same groups).
+    pub fn is_shared_with(&self, other: &AnglePlan) -> bool {
+        Arc::ptr_eq(&self.groups, &other.groups)
     }
 
     pub fn n_groups(&self) -> usize {

@@ -111,6 +111,14 @@ impl Kinematics {
         Ok(k)
     }
 
+    /// Reads `other`'s angle plan from now on when it is the same as this one's (the
+    /// same model), so that many subjects' stages keep one copy in the caches.
+    pub fn share_plan(&mut self, other: &Kinematics) {
+        if self.solver.plan == other.solver.plan {
+            self.solver.plan = other.solver.plan.clone();
+        }
+    }
+
     /// The suit's layout.
     pub fn layout(&self) -> SensorLayout {
         self.layout

@@ -401,6 +401,35 @@ impl SubjectPipeline {
         })
     }
 
+    /// `n` pipelines of one configuration sharing their constants
+    /// ([`Self::share_constants`]), as a service worker holds its subjects'.
+    pub fn many(model: &Model, config: PipelineConfig, n: usize) -> Result<Vec<Self>, PipelineError> {
+        let mut pipelines: Vec<Self> = Vec::with_capacity(n);
+        for _ in 0..n {
+            let mut p = Self::new(model, config)?;
+            if let Some(first) = pipelines.first() {
+                p.share_constants(first);
+            }
+            pipelines.push(p);
+        }
+        Ok(pipelines)
+    }
+
+    /// Shares with `other` the parts derived from the model alone that every frame
+    /// reads (see [`Kinematics::share_plan`]); outputs do not change. For the many
+    /// pipelines of one worker, whose states do not all stay in the caches.
+    pub fn share_constants(&mut self, other: &SubjectPipeline) {
+        self.kinematics.share_plan(&other.kinematics);
+    }
+
+    /// Whether this pipeline reads `other`'s constants ([`Self::share_constants`]).
+    pub fn shares_constants_with(&self, other: &SubjectPipeline) -> bool {
+        self.kinematics
+            .solver
+            .plan
+            .is_shared_with(&other.kinematics.solver.plan)
+    }
+
     /// Calibrate again at the next still N-pose (the current calibration stays in use
     /// until then).
     pub fn request_calibration(&mut self) {

@@ -229,11 +229,14 @@ pub fn serve_shard(
     let hand_load = GatewaySubscriber::<HandLoad>::new(&node, Topic::HandLoad, gateway).map_err(setup)?;
     let control = GatewaySubscriber::<Control>::new(&node, Topic::Control, gateway).map_err(setup)?;
     let mut out = Batch::new(&node, gateway, shard.len()).map_err(setup)?;
-    let mut tasks = Vec::with_capacity(shard.len());
+    let mut tasks: Vec<SubjectTask> = Vec::with_capacity(shard.len());
     for &(subject, config) in shard {
-        tasks.push(
-            SubjectTask::new(model, config, cumulative_period_s, subject).map_err(|e| failed(subject, e))?,
-        );
+        let mut task =
+            SubjectTask::new(model, config, cumulative_period_s, subject).map_err(|e| failed(subject, e))?;
+        if let Some(first) = tasks.first() {
+            task.share_constants(first);
+        }
+        tasks.push(task);
     }
     let mut s = Shard {
         index: tasks.iter().enumerate().map(|(i, t)| (t.subject, i)).collect(),

@@ -59,6 +59,11 @@ pub struct SubjectTask {
 }
 
 impl SubjectTask {
+    /// See [`SubjectPipeline::share_constants`].
+    pub fn share_constants(&mut self, other: &SubjectTask) {
+        self.pipeline.share_constants(&other.pipeline);
+    }
+
     pub fn new(
         model: &Model,
         config: PipelineConfig,
