@@ -10,6 +10,7 @@
 //! and with flushed caches, reported per subject-frame.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use ergostream::dynamics::Data;
 use ergostream::model::layout::SensorLayout;
 use ergostream::model::spec::BodySpec;
 use ergostream::pipeline::angles::{AnglePlan, AngleSolver};
@@ -85,11 +86,12 @@ fn bench(c: &mut Criterion) {
             ..PipelineConfig::default()
         };
         let mut p = SubjectPipeline::new(&model, config).unwrap();
+        let mut data = ergostream::dynamics::Data::new(&model);
         // Calibrate on the lead-in.
         for f in &frames[..150] {
             let mut f = *f;
             f.valid_mask &= layout.mask();
-            p.process(&model, &f).unwrap();
+            p.process(&model, &f, &mut data).unwrap();
         }
         let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
         let mut n: u64 = 1000;
@@ -100,9 +102,9 @@ fn bench(c: &mut Criterion) {
                 f.sequence = n;
                 f.timestamp_ns = n * 10_000_000;
                 n += 1;
-                let o = p.process(&model, black_box(&f)).unwrap();
+                let o = p.process(&model, black_box(&f), &mut data).unwrap();
                 if o == Outcome::Output {
-                    fill_outputs(&model, &p, &f, &mut jf, &mut lf);
+                    fill_outputs(&model, &p, &data, &f, &mut jf, &mut lf);
                 }
                 black_box(lf.l5s1_compression_n)
             })
@@ -192,9 +194,10 @@ fn bench(c: &mut Criterion) {
 /// the frames of the calibration first.
 fn calibrated(model: &ergostream::model::Model, frames: &[ImuFrame], n: usize) -> Vec<SubjectPipeline> {
     let mut pipelines = SubjectPipeline::many(model, PipelineConfig::default(), n).unwrap();
+    let mut data = Data::new(model);
     for p in &mut pipelines {
         for f in &frames[..CALIBRATION_FRAMES] {
-            p.process(model, f).unwrap();
+            p.process(model, f, &mut data).unwrap();
         }
     }
     pipelines
@@ -204,21 +207,22 @@ fn calibrated(model: &ergostream::model::Model, frames: &[ImuFrame], n: usize) -
 const CALIBRATION_FRAMES: usize = 150;
 
 /// One round: frame `k` for each pipeline, subject j's taken at another point of the
-/// moving frames (as `replay --fan-out` sends them).
+/// moving frames (as `replay --fan-out` sends them), all on one `Data` and one pair of
+/// output frames (a service worker's).
 fn round(
     model: &ergostream::model::Model,
     frames: &[ImuFrame],
     pipelines: &mut [SubjectPipeline],
     k: u64,
-    out: &mut (JointFrame, LoadFrame),
+    out: &mut (JointFrame, LoadFrame, Data),
 ) -> f64 {
     let (n, moving) = (pipelines.len(), frames.len() - CALIBRATION_FRAMES);
     for (j, p) in pipelines.iter_mut().enumerate() {
         let mut f = frames[CALIBRATION_FRAMES + (k as usize + j * moving / n) % moving];
         f.sequence = k;
         f.timestamp_ns = k * 10_000_000;
-        if p.process(model, black_box(&f)).unwrap() == Outcome::Output {
-            fill_outputs(model, p, &f, &mut out.0, &mut out.1);
+        if p.process(model, black_box(&f), &mut out.2).unwrap() == Outcome::Output {
+            fill_outputs(model, p, &out.2, &f, &mut out.0, &mut out.1);
         }
     }
     out.1.l5s1_compression_n
@@ -243,7 +247,7 @@ fn subjects(c: &mut Criterion) {
         }
         for &n in counts {
             let mut pipelines = calibrated(&model, &frames, n);
-            let mut out = (JointFrame::default(), LoadFrame::default());
+            let mut out = (JointFrame::default(), LoadFrame::default(), Data::new(&model));
             let mut k: u64 = 1000;
             group.throughput(Throughput::Elements(n as u64));
             group.bench_function(BenchmarkId::from_parameter(n), |b| {

@@ -44,6 +44,11 @@ pub struct BenchConfig {
 pub const IDLE_S: f64 = 5.0;
 /// Gateway name the bench streams through.
 const GATEWAY: &str = "bench";
+/// Longest session the generator replays, s; a longer stream replays it in a loop
+/// (`replay --loop`, sequence numbers and times continuing). A real source holds no
+/// recording: a ten-minute session (165 MB at 1 000 subjects) read through at 100 Hz
+/// would take a share of the host's shared cache from the service that no suit takes.
+pub const GENERATOR_SESSION_S: f64 = 60.0;
 
 /// One subject count's figures.
 #[derive(Debug, Clone, Default)]
@@ -70,6 +75,9 @@ pub struct BenchRow {
     pub subscriber_mb: f64,
     /// The pipeline's own CPU per frame, µs, measured in this process before the stream.
     pub pipeline_us: f64,
+    /// Seconds of the stream (from the subscriber's first loads frame) with frames later
+    /// than [`LATE_US`]: (second, late frames, largest latency in µs).
+    pub late_seconds: Vec<(u32, u64, u64)>,
 }
 
 /// Why a bench could not run.
@@ -212,10 +220,18 @@ impl LatencyHistogram {
     }
 }
 
+/// Latency above which a frame counts as late in [`BenchRow::late_seconds`], µs.
+pub const LATE_US: u64 = 2_000;
+
 /// What the loads subscriber saw.
 struct Received {
     frames: u64,
     latency: LatencyHistogram,
+    /// Receipt time of the first frame, ns.
+    first_ns: Option<u64>,
+    /// Per second of the stream from the first frame: frames later than [`LATE_US`], and
+    /// the largest latency, µs.
+    seconds: Vec<(u64, u64)>,
 }
 
 impl Received {
@@ -223,13 +239,34 @@ impl Received {
         Received {
             frames: 0,
             latency: LatencyHistogram::default(),
+            first_ns: None,
+            seconds: Vec::with_capacity(4_000),
         }
     }
 
     fn add(&mut self, loads: &LoadFrame) {
         self.frames += 1;
-        self.latency
-            .add_ns(monotonic_ns().saturating_sub(loads.timestamp_ns));
+        let now_ns = monotonic_ns();
+        let ns = now_ns.saturating_sub(loads.timestamp_ns);
+        self.latency.add_ns(ns);
+        let second = ((now_ns - *self.first_ns.get_or_insert(now_ns)) / 1_000_000_000) as usize;
+        if second >= self.seconds.len() {
+            self.seconds.resize(second + 1, (0, 0));
+        }
+        let (late, max_us) = &mut self.seconds[second];
+        *late += u64::from(ns / 1000 > LATE_US);
+        *max_us = (*max_us).max(ns / 1000);
+    }
+
+    /// The seconds with a late frame: (second from the first frame, late frames, largest
+    /// latency in µs).
+    fn late_seconds(&self) -> Vec<(u32, u64, u64)> {
+        self.seconds
+            .iter()
+            .enumerate()
+            .filter(|(_, (late, _))| *late > 0)
+            .map(|(s, &(late, max_us))| (s as u32, late, max_us))
+            .collect()
     }
 }
 
@@ -321,6 +358,7 @@ fn pipeline_cost_us(session: &Path, subjects: usize, seconds: f64) -> Result<f64
         crate::pipeline::SubjectPipeline::many(&model, crate::pipeline::PipelineConfig::default(), subjects)
             .map_err(|e| fail(e.to_string()))?;
     let (mut joints, mut loads) = (JointFrame::default(), LoadFrame::default());
+    let mut data = crate::dynamics::Data::new(&model);
     let frames = &recorded.frames;
     let (span_seq, span_ns) = (
         frames.last().map_or(1, |f| f.sequence + 1),
@@ -344,8 +382,9 @@ fn pipeline_cost_us(session: &Path, subjects: usize, seconds: f64) -> Result<f64
             let from = &frames[(i + j * len / subjects) % len];
             g.samples = from.samples;
             g.valid_mask = from.valid_mask;
-            p.process(&model, &g).map_err(|e| fail(e.to_string()))?;
-            crate::service::fill_outputs(&model, p, &g, &mut joints, &mut loads);
+            p.process(&model, &g, &mut data)
+                .map_err(|e| fail(e.to_string()))?;
+            crate::service::fill_outputs(&model, p, &data, &g, &mut joints, &mut loads);
         }
         done += subjects as u64;
         if k >= warm_up && process_cpu_s() - start >= seconds {
@@ -376,7 +415,9 @@ pub fn run(config: &BenchConfig, mut row: impl FnMut(&BenchRow)) -> Result<Vec<B
     let session = config.work_dir.join("bench.ergo");
     let s = session.display().to_string();
     // The paper tasks' 2 s still N-pose first, then the stream measured.
-    let duration = format!("{}", config.duration_s + 3.0);
+    let looped = config.duration_s > GENERATOR_SESSION_S;
+    let stream_s = config.duration_s + 3.0;
+    let duration = format!("{}", config.duration_s.min(GENERATOR_SESSION_S) + 3.0);
     let sim = [
         "simulate",
         "--task",
@@ -451,11 +492,21 @@ pub fn run(config: &BenchConfig, mut row: impl FnMut(&BenchRow)) -> Result<Vec<B
         if config.gateway {
             replay.extend(["--gateway", GATEWAY]);
         }
+        if looped {
+            replay.push("--loop");
+        }
         let mut generator = start(&config.exe, &prefix, &replay)?;
         let mut generator_mb = 0.0f64;
         let gen_pid = generator.child.id().to_string();
+        let (streaming, mut interrupted) = (Instant::now(), false);
         while generator.child.try_wait().map_err(io(&session))?.is_none() {
             generator_mb = generator_mb.max(peak_rss_mb(&gen_pid));
+            if looped && !interrupted && streaming.elapsed().as_secs_f64() >= stream_s {
+                // SAFETY: kill(2) on our own child's pid; replay stops at SIGINT and
+                // reports what it sent.
+                unsafe { libc::kill(generator.child.id() as libc::pid_t, libc::SIGINT) };
+                interrupted = true;
+            }
             std::thread::sleep(Duration::from_millis(200));
         }
         std::thread::sleep(Duration::from_millis(500));
@@ -497,6 +548,7 @@ pub fn run(config: &BenchConfig, mut row: impl FnMut(&BenchRow)) -> Result<Vec<B
             service_mb,
             subscriber_mb: peak_rss_mb("self"),
             pipeline_us,
+            late_seconds: received.late_seconds(),
         };
         row(&r);
         rows.push(r);

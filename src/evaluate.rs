@@ -11,7 +11,7 @@
 use ergostream_proto::N_JOINT_VARIABLES;
 use serde::Serialize;
 
-use crate::dynamics::RneaError;
+use crate::dynamics::{Data, RneaError};
 use crate::ingest::FrameCheck;
 use crate::model::layout::SensorLayout;
 use crate::model::spec::BodySpec;
@@ -233,6 +233,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
         ..PipelineConfig::default()
     };
     let mut pipeline = SubjectPipeline::new(&model, pipeline_config)?;
+    let mut data = Data::new(&model);
     let assumed: Vec<usize> = pipeline.kinematics.assumed_variables().collect();
     let delay_frames = (pipeline.delay_ns as f64 * 1e-9 * 100.0).round() as usize;
     let frames =
@@ -284,7 +285,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
         if check.check(&frame).is_err() {
             continue;
         }
-        match pipeline.process(&model, &frame)? {
+        match pipeline.process(&model, &frame, &mut data)? {
             Outcome::Calibrated { heading_rad } => {
                 heading_error = (heading_rad - true_heading)
                     .sin()
@@ -313,9 +314,9 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Report, EvaluateError> {
                     }
                 }
                 let est = [
-                    pipeline.data.named[0],
-                    pipeline.data.named[1],
-                    pipeline.data.named[2],
+                    data.named[0],
+                    data.named[1],
+                    data.named[2],
                     pipeline.compression_n,
                 ];
                 for (s, (e, t)) in axes.iter_mut().zip(est.iter().zip(&truth_l5s1[j])) {

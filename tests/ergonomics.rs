@@ -62,6 +62,7 @@ fn run(task: &str, movement: Option<Movement>, seconds: f64, layout: SensorLayou
         ..PipelineConfig::default()
     };
     let mut p = SubjectPipeline::new(&model, config).unwrap();
+    let mut data = ergostream::dynamics::Data::new(&model);
     let mut check = FrameCheck::default();
     let (mut truth_q, mut lifts, mut samples, mut alerts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut fed = 0.0;
@@ -76,7 +77,7 @@ fn run(task: &str, movement: Option<Movement>, seconds: f64, layout: SensorLayou
         }
         let frame = frame.unwrap();
         check.check(&frame).unwrap();
-        p.process(&model, &frame).unwrap();
+        p.process(&model, &frame, &mut data).unwrap();
         lifts.extend(p.ergonomics.lift_score);
         samples.extend(p.ergonomics.sample);
         alerts.extend(p.alerts().copied());

@@ -196,11 +196,12 @@ fn turned_frames_keep_their_tilt() {
     let mut session = Session::new(&config).unwrap();
     let model = session.model.clone();
     let mut pipeline = ergostream::pipeline::SubjectPipeline::new(&model, Default::default()).unwrap();
+    let mut data = ergostream::dynamics::Data::new(&model);
     let mut last: Option<ImuFrame> = None;
     for k in 0..500u64 {
         let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
         let frame = frame.unwrap();
-        pipeline.process(&model, &frame).unwrap();
+        pipeline.process(&model, &frame, &mut data).unwrap();
         last = Some(frame);
     }
     let frame = last.unwrap();

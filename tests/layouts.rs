@@ -743,6 +743,7 @@ fn live(
         },
     )
     .unwrap();
+    let mut data = ergostream::dynamics::Data::new(&model);
     let mut calibrated = false;
     for k in 0..frames {
         let mut f = session
@@ -751,7 +752,10 @@ fn live(
             .0
             .unwrap();
         f.valid_mask &= mask;
-        calibrated |= matches!(p.process(&model, &f).unwrap(), Outcome::Calibrated { .. });
+        calibrated |= matches!(
+            p.process(&model, &f, &mut data).unwrap(),
+            Outcome::Calibrated { .. }
+        );
     }
     (p, calibrated)
 }
@@ -945,6 +949,7 @@ fn a_detected_layout_changes_with_a_recalibration() {
         ..PipelineConfig::default()
     };
     let mut p = SubjectPipeline::new(&model, config).unwrap();
+    let mut data = ergostream::dynamics::Data::new(&model);
     let lower = SensorLayout::named("lower-body").unwrap();
     let mut outcomes = Vec::new();
     for k in 0..500 {
@@ -960,7 +965,7 @@ fn a_detected_layout_changes_with_a_recalibration() {
             f.valid_mask &= lower.mask();
         }
         if let o @ (Outcome::Calibrated { .. } | Outcome::Recalibrated { .. }) =
-            p.process(&model, &f).unwrap()
+            p.process(&model, &f, &mut data).unwrap()
         {
             outcomes.push((k, o, p.kinematics.layout(), p.assumed_joints(&model).len()));
         }

@@ -1,7 +1,7 @@
 //! The threshold monitor on synthetic signals: levels, minimum duration, hysteresis,
 //! episode figures, interruption.
 
-use ergostream::pipeline::monitor::{Levels, Limits, Monitor, Phase, Quantity, Severity};
+use ergostream::pipeline::monitor::{Events, Levels, Limits, Monitor, Phase, Quantity, Severity};
 
 const MS: u64 = 1_000_000;
 
@@ -114,6 +114,27 @@ fn an_interrupted_stream_ends_its_alerts() {
     assert_eq!(ends[0].end_ns, 90 * MS);
     assert_eq!(m.active().count(), 0);
     assert_eq!(m.cumulative.frames, 10);
+}
+
+#[test]
+fn a_frames_events_are_kept_in_order_up_to_the_list_size_and_cleared_at_once() {
+    let mut m = Monitor::new(limits());
+    let raised: Vec<_> = run(&mut m, &[7000.0; 10]).into_iter().map(|(_, a)| a).collect();
+    assert_eq!(raised.len(), 2, "warning and critical start together");
+    let mut events = Events::<3>::default();
+    for a in raised.iter().chain(&raised) {
+        events.push(*a);
+    }
+    let kept: Vec<_> = events.iter().map(|a| a.severity).collect();
+    assert_eq!(kept, [raised[0].severity, raised[1].severity, raised[0].severity]);
+    assert!(!events.push(raised[1]), "a full list refuses");
+    events.clear();
+    assert_eq!(events.iter().count(), 0);
+    assert!(events.push(raised[1]));
+    assert_eq!(
+        events.iter().map(|a| a.severity).collect::<Vec<_>>(),
+        [raised[1].severity]
+    );
 }
 
 #[test]

@@ -556,6 +556,7 @@ mod wire {
         let mut session = Session::new(&args).unwrap();
         let model = session.model.clone();
         let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+        let mut data = ergostream::dynamics::Data::new(&model);
         let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
         let index = |name: &str| model.angle_index(name).unwrap();
         let names = ["knee_flexion", "hip_flexion"];
@@ -564,10 +565,10 @@ mod wire {
         for k in 0..700u64 {
             let (f, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
             let Some(f) = f else { continue };
-            if p.process(&model, &f).unwrap() != Outcome::Output {
+            if p.process(&model, &f, &mut data).unwrap() != Outcome::Output {
                 continue;
             }
-            fill_outputs(&model, &p, &f, &mut jf, &mut lf);
+            fill_outputs(&model, &p, &data, &f, &mut jf, &mut lf);
             outputs += 1;
             for (a, v) in model.angles.iter().zip(&jf.named) {
                 assert_eq!(*v, a.sign * jf.q[a.variable], "{}", a.name);

@@ -74,6 +74,7 @@ fn the_pipeline_per_frame_does_not_allocate() {
             ..PipelineConfig::default()
         };
         let mut p = SubjectPipeline::new(&model, config).unwrap();
+        let mut data = ergostream::dynamics::Data::new(&model);
         let mut check = FrameCheck::default();
         let (mut jf, mut lf) = (JointFrame::default(), LoadFrame::default());
         let (mut outputs, mut alerts) = (0, 0);
@@ -86,8 +87,8 @@ fn the_pipeline_per_frame_does_not_allocate() {
             if check.check(f).is_err() {
                 continue;
             }
-            if let Outcome::Output = p.process(&model, f).unwrap() {
-                fill_outputs(&model, &p, f, &mut jf, &mut lf);
+            if let Outcome::Output = p.process(&model, f, &mut data).unwrap() {
+                fill_outputs(&model, &p, &data, f, &mut jf, &mut lf);
                 outputs += 1;
                 alerts += p.alerts().count();
             }

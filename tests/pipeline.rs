@@ -100,6 +100,7 @@ fn run_edited(
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+    let mut data = Data::new(&model);
     let mut check = FrameCheck::default();
     let mut out = Vec::new();
     for k in 0..frames {
@@ -111,8 +112,8 @@ fn run_edited(
         match check.check(&frame) {
             Err(r) => out.push((k, Err(r), 0, f64::NAN)),
             Ok(()) => {
-                let o = p.process(&model, &frame).unwrap();
-                let ext = p.data.named[0];
+                let o = p.process(&model, &frame, &mut data).unwrap();
+                let ext = data.named[0];
                 out.push((k, Ok(o), p.flags, ext));
             }
         }
@@ -200,6 +201,7 @@ fn recalibration_on_request() {
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+    let mut data = Data::new(&model);
     let mut calibrations = Vec::new();
     for k in 0..600 {
         if k == 300 {
@@ -207,7 +209,8 @@ fn recalibration_on_request() {
         }
         let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
         let Some(frame) = frame else { continue };
-        if let Outcome::Calibrated { .. } | Outcome::Recalibrated { .. } = p.process(&model, &frame).unwrap()
+        if let Outcome::Calibrated { .. } | Outcome::Recalibrated { .. } =
+            p.process(&model, &frame, &mut data).unwrap()
         {
             calibrations.push((k, p.calibration.clone().unwrap()));
         }
@@ -236,13 +239,14 @@ fn recalibration_waits_for_the_n_pose() {
     let mut config = PipelineConfig::default();
     config.stillness.hold_s = 0.3;
     let mut p = SubjectPipeline::new(&model, config).unwrap();
+    let mut data = Data::new(&model);
     let (mut refused, mut recalibrated) = (Vec::new(), Vec::new());
     for k in 0..1300u64 {
         if k == 260 {
             p.request_calibration();
         }
         let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
-        match p.process(&model, &frame.unwrap()).unwrap() {
+        match p.process(&model, &frame.unwrap(), &mut data).unwrap() {
             Outcome::RecalibrationRefused { max_angle_rad } => refused.push((k, max_angle_rad)),
             Outcome::Recalibrated { .. } => recalibrated.push(k),
             _ => {}
@@ -265,6 +269,7 @@ fn an_alert_cut_by_a_long_gap_ends() {
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
+    let mut data = Data::new(&model);
     let mut gap_start = None;
     for k in 0..650u64 {
         let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
@@ -273,7 +278,7 @@ fn an_alert_cut_by_a_long_gap_ends() {
                 continue;
             }
         }
-        let _ = p.process(&model, &frame.unwrap()).unwrap();
+        let _ = p.process(&model, &frame.unwrap(), &mut data).unwrap();
         seen.extend(p.alerts().map(|a| (k, a.phase)));
         if gap_start.is_none() && p.monitor.active().count() > 0 {
             active_at_gap = true;
@@ -457,6 +462,7 @@ fn both_roots(
         SubjectPipeline::new(&model, config).unwrap()
     };
     let (mut foot, mut pelvis) = (pipeline(Root::RightFoot), pipeline(Root::Pelvis));
+    let (mut foot_data, mut pelvis_data) = (Data::new(&model), Data::new(&model));
     let delay_frames = (foot.delay_ns / 10_000_000) as usize;
     let mut truth_loads = TruthLoads::new(&model).unwrap();
     let (mut truth, mut from_foot, mut from_pelvis) =
@@ -479,8 +485,8 @@ fn both_roots(
             continue;
         }
         let (a, b) = (
-            foot.process(&model, &frame).unwrap(),
-            pelvis.process(&model, &frame).unwrap(),
+            foot.process(&model, &frame, &mut foot_data).unwrap(),
+            pelvis.process(&model, &frame, &mut pelvis_data).unwrap(),
         );
         assert_eq!(a, b, "frame {k}");
         if a != Outcome::Output || foot.flags & flags::WARMING_UP != 0 {
@@ -489,16 +495,16 @@ fn both_roots(
         assert_eq!(foot.flags & flags::PELVIS_ROOT, 0);
         assert_eq!(foot.flags | flags::PELVIS_ROOT, pelvis.flags, "frame {k}");
         // From the pelvis, the legs' loads are not computed.
-        assert!(pelvis.data.force[..21]
+        assert!(pelvis_data.force[..21]
             .iter()
-            .chain(&pelvis.data.moment[..21])
+            .chain(&pelvis_data.moment[..21])
             .all(|v| *v == Vector3::zeros()));
         let described = &truth[k as usize - delay_frames];
-        from_foot.add(&foot.data.named[..3], described);
-        from_pelvis.add(&pelvis.data.named[..3], described);
+        from_foot.add(&foot_data.named[..3], described);
+        from_pelvis.add(&pelvis_data.named[..3], described);
         for (d, (a, b)) in difference
             .iter_mut()
-            .zip(foot.data.named.iter().zip(&pelvis.data.named))
+            .zip(foot_data.named.iter().zip(&pelvis_data.named))
         {
             *d = d.max((a - b).abs());
         }
@@ -729,35 +735,57 @@ fn the_pelvis_root_refuses_a_waist_without_free_acceleration() {
     assert!(ok, "{err}");
 }
 
-/// Pipelines that share their constants (as a service worker's subjects do) compute
-/// what a pipeline on its own computes, to the bit, frame by frame.
+/// Pipelines that share their constants and one `Data` (as a service worker's
+/// subjects do), from either root in turn, compute what a pipeline on its own computes,
+/// to the bit, frame by frame: the shared `Data` carries nothing from one subject's
+/// frame into another's (the pelvis root's legs included).
 #[test]
-fn pipelines_sharing_their_constants_compute_the_same_outputs() {
+fn pipelines_sharing_their_constants_and_data_compute_the_same_outputs() {
     let args = SimConfig::offline("stoop-asymmetric-close", Noise::Typical, 2, BodySpec::default());
     let mut session = Session::new(&args).unwrap();
     let model = session.model.clone();
-    let mut alone = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
-    let mut shared = SubjectPipeline::many(&model, PipelineConfig::default(), 3).unwrap();
+    let config = |root| PipelineConfig {
+        root,
+        ..PipelineConfig::default()
+    };
+    let mut alone: Vec<_> = [Root::RightFoot, Root::Pelvis]
+        .map(|root| {
+            (
+                SubjectPipeline::new(&model, config(root)).unwrap(),
+                Data::new(&model),
+            )
+        })
+        .into();
+    // Feet and pelvis roots interleaved, all on one `Data`.
+    let mut shared = SubjectPipeline::many(&model, config(Root::RightFoot), 2).unwrap();
+    let mut pelvis = SubjectPipeline::new(&model, config(Root::Pelvis)).unwrap();
+    pelvis.share_constants(&shared[0]);
+    shared.insert(1, pelvis);
+    let mut data = Data::new(&model);
     assert!(shared[2].shares_constants_with(&shared[0]));
-    assert!(!alone.shares_constants_with(&shared[0]));
+    assert!(!alone[0].0.shares_constants_with(&shared[0]));
     let mut outputs = 0;
     for k in 0..600u64 {
         let Some(frame) = session.step(0, k, k * 10_000_000).unwrap().0 else {
             continue;
         };
-        let a = alone.process(&model, &frame).unwrap();
-        for p in shared.iter_mut() {
-            assert_eq!(p.process(&model, &frame).unwrap(), a, "frame {k}");
-            assert_eq!(p.state.q, alone.state.q, "frame {k}: angles");
-            assert_eq!(p.state.qd, alone.state.qd, "frame {k}: rates");
-            assert_eq!(p.data.named, alone.data.named, "frame {k}: named outputs");
-            assert_eq!(
-                p.compression_n.to_bits(),
-                alone.compression_n.to_bits(),
-                "frame {k}"
-            );
+        for (r, (a, a_data)) in alone.iter_mut().enumerate() {
+            let o = a.process(&model, &frame, a_data).unwrap();
+            outputs += usize::from(o == Outcome::Output);
+            for p in shared
+                .iter_mut()
+                .filter(|p| (p.config.root == Root::Pelvis) == (r == 1))
+            {
+                assert_eq!(p.process(&model, &frame, &mut data).unwrap(), o, "frame {k}");
+                assert_eq!(p.state.q, a.state.q, "frame {k}: angles");
+                assert_eq!(p.state.qd, a.state.qd, "frame {k}: rates");
+                assert_eq!(data.named, a_data.named, "frame {k}: named outputs");
+                assert_eq!(data.tau, a_data.tau, "frame {k}: joint torques");
+                assert_eq!(data.force, a_data.force, "frame {k}: forces");
+                assert_eq!(data.moment, a_data.moment, "frame {k}: moments");
+                assert_eq!(p.compression_n.to_bits(), a.compression_n.to_bits(), "frame {k}");
+            }
         }
-        outputs += usize::from(a == Outcome::Output);
     }
-    assert!(outputs > 300, "{outputs} outputs");
+    assert!(outputs > 600, "{outputs} outputs");
 }

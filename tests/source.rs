@@ -28,14 +28,15 @@ fn feed(
     ))
     .unwrap();
     let mut out = Vec::new();
+    let mut data = ergostream::dynamics::Data::new(model);
     for k in 0..frames.end {
         let (frame, _) = session.step(0, k, t0_ns + k * 10_000_000).unwrap();
         let Some(frame) = frame else { continue };
         if k < frames.start {
             continue;
         }
-        let o = p.process(model, &frame).unwrap();
-        out.push((k, o, p.flags, p.data.named[1]));
+        let o = p.process(model, &frame, &mut data).unwrap();
+        out.push((k, o, p.flags, data.named[1]));
     }
     out
 }

@@ -34,6 +34,9 @@ pub struct ServiceBenchArgs {
     pub per_subject: bool,
 }
 
+/// Seconds with late frames listed per subject count.
+const LATE_SECONDS_SHOWN: usize = 12;
+
 pub fn run_command(command: &BenchCommand) -> Result<()> {
     let BenchCommand::Service(args) = command;
     if let Some(&n) = args.subjects.iter().find(|n| !(1..=1000).contains(*n)) {
@@ -98,6 +101,28 @@ pub fn run_command(command: &BenchCommand) -> Result<()> {
             r.service_mb,
             r.subscriber_mb
         );
+        if !r.late_seconds.is_empty() {
+            let late: u64 = r.late_seconds.iter().map(|s| s.1).sum();
+            let shown: Vec<String> = r
+                .late_seconds
+                .iter()
+                .take(LATE_SECONDS_SHOWN)
+                .map(|(s, n, max)| format!("{s} s: {n} (max {:.1} ms)", *max as f64 / 1000.0))
+                .collect();
+            let more = r.late_seconds.len().saturating_sub(LATE_SECONDS_SHOWN);
+            println!(
+                "{:>8} frames later than {} ms: {late} in {} of the stream's seconds; {}{}",
+                "",
+                ergostream::bench::LATE_US / 1000,
+                r.late_seconds.len(),
+                shown.join(", "),
+                if more > 0 {
+                    format!(", and {more} more")
+                } else {
+                    String::new()
+                }
+            );
+        }
     };
     run(&config, print)?;
     println!(

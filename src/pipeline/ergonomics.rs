@@ -43,7 +43,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::base::{base_sensor, Root};
-use super::monitor::{Alert, Detector, Limits, Phase, Quantity, Severity};
+use super::monitor::{Alert, Detector, Events, Limits, Phase, Quantity, Severity};
 use crate::dynamics::{forward_kinematics, Data, Pose};
 use crate::model::Model;
 use crate::scores::niosh::{
@@ -267,7 +267,7 @@ pub struct Ergonomics {
     /// This sample's outputs.
     pub lift_score: Option<LiftScore>,
     pub sample: Option<ScoreSample>,
-    events: [Option<Alert>; MAX_EVENTS],
+    events: Events<MAX_EVENTS>,
 }
 
 impl Ergonomics {
@@ -295,7 +295,7 @@ impl Ergonomics {
             lifts_broken: 0,
             lift_score: None,
             sample: None,
-            events: [None; MAX_EVENTS],
+            events: Events::default(),
         })
     }
 
@@ -309,7 +309,7 @@ impl Ergonomics {
 
     /// Alert events of the last sample.
     pub fn alerts(&self) -> impl Iterator<Item = &Alert> {
-        self.events.iter().flatten()
+        self.events.iter()
     }
 
     /// Lifts per minute at `t_ns` (see the module).
@@ -331,13 +331,11 @@ impl Ergonomics {
             self.lifts_broken += 1;
         }
         let end_ns = self.last_score_ns.unwrap_or(0);
-        let mut n = 0;
         for (qi, q) in [Quantity::Rula, Quantity::Reba].into_iter().enumerate() {
             for (si, severity) in Severity::BOTH.into_iter().enumerate() {
                 let level = self.limits.levels(q).at(severity);
                 if let (Some(e), Some(level)) = (self.detectors[qi][si].interrupt(end_ns), level) {
-                    self.events[n] = Some(e.alert(q, severity, level, sequence));
-                    n += 1;
+                    self.events.push(e.alert(q, severity, level, sequence));
                 }
             }
         }
@@ -346,7 +344,7 @@ impl Ergonomics {
 
     /// Clears the last sample's outputs (a frame that produced none).
     pub fn clear_outputs(&mut self) {
-        self.events = [None; MAX_EVENTS];
+        self.events.clear();
         self.lift_score = None;
         self.sample = None;
     }
@@ -434,14 +432,13 @@ impl Ergonomics {
         // Beyond the equation's range the RWL is 0 ("the task should be redesigned"):
         // above every level, reported with an infinite peak.
         let li = score.lifting_index().unwrap_or(f64::INFINITY);
-        let mut n = self.events.iter().flatten().count();
         for severity in Severity::BOTH {
             let Some(level) = self.limits.lifting_index.at(severity) else {
                 continue;
             };
             if li > level {
                 for (phase, end) in [(Phase::Start, 0), (Phase::End, end_ns)] {
-                    self.events[n] = Some(Alert {
+                    self.events.push(Alert {
                         phase,
                         quantity: Quantity::LiftingIndex,
                         severity,
@@ -452,7 +449,6 @@ impl Ergonomics {
                         impulse: 0.0,
                         sequence,
                     });
-                    n += 1;
                 }
             }
         }
@@ -521,7 +517,6 @@ impl Ergonomics {
             None => tl.reba_not_measured_s += dt,
         }
         let min_ns = (self.limits.score_dwell_s * 1e9) as u64;
-        let mut n = self.events.iter().flatten().count();
         let values = [
             (Quantity::Rula, rula.grand.map_or(0.0, f64::from)),
             (Quantity::Reba, reba.reba.map_or(0.0, f64::from)),
@@ -534,8 +529,7 @@ impl Ergonomics {
                 if let Some(e) =
                     self.detectors[qi][si].judge(v, level, t_ns, dt, min_ns, self.limits.hysteresis)
                 {
-                    self.events[n] = Some(e.alert(quantity, severity, level, sequence));
-                    n += 1;
+                    self.events.push(e.alert(quantity, severity, level, sequence));
                 }
             }
         }

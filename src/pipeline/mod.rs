@@ -15,7 +15,9 @@
 //! 6. [`monitor`]: the L5/S1 quantities → alert events.
 //!
 //! Two assemblies of these stages: [`SubjectPipeline`], live (everything allocated in
-//! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing), and
+//! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing and keeps
+//! only what the next frame needs: its Newton–Euler results go to a [`Data`] of the
+//! caller's, which a thread running many subjects shares among them), and
 //! [`offline::OfflinePipeline`], over a recording with the zero-phase filter.
 //! [`recording`] runs either over a whole recording.
 //!
@@ -53,7 +55,7 @@ use filter::{FilterError, FilterKind};
 use heading::{HeadingMode, HeadingStage};
 use kinematics::{Kinematics, RawKinematics};
 use loads::{LoadsError, LoadsStage, MissingOutput};
-use monitor::{Alert, Limits, Monitor, MAX_EVENTS_PER_FRAME};
+use monitor::{Alert, Events, Limits, Monitor, MAX_EVENTS_PER_FRAME};
 
 pub use base::{base_from_sensor, Root, DEFAULT_ROOT};
 pub use calibrate::RECALIBRATION_MAX_ANGLE_RAD;
@@ -344,16 +346,12 @@ pub struct SubjectPipeline {
     /// The filter's output: the state the loads describe.
     pub state: State,
     loads: LoadsStage,
-    /// The loads stage's Newton–Euler results; `named[0..3]` are the L5/S1 extension,
-    /// lateral flexion and twist, N m. With root pelvis, the frames below L5/S1 hold
-    /// zero.
-    pub data: Data,
     /// L5/S1 compression of the last output, N.
     pub compression_n: f64,
     pub monitor: Monitor,
     /// NIOSH per lift, RULA and REBA: the last output's lift and scores, if any.
     pub ergonomics: Ergonomics,
-    alerts: [Option<Alert>; MAX_PIPELINE_EVENTS],
+    alerts: Events<MAX_PIPELINE_EVENTS>,
     /// [`flags`] of the last output.
     pub flags: u32,
     /// Sensor time the last output describes (frame time minus the filter delay), ns.
@@ -387,11 +385,10 @@ impl SubjectPipeline {
             filter,
             state: State::new(model),
             loads,
-            data: Data::new(model),
             compression_n: 0.0,
             monitor: Monitor::new(config.limits),
             ergonomics: Ergonomics::new(model, config.root, config.ergonomics, config.limits)?,
-            alerts: [None; MAX_PIPELINE_EVENTS],
+            alerts: Events::default(),
             flags: 0,
             estimate_time_ns: 0,
             last_sequence: None,
@@ -450,7 +447,7 @@ impl SubjectPipeline {
 
     /// Alert events raised by the last output.
     pub fn alerts(&self) -> impl Iterator<Item = &Alert> {
-        self.alerts.iter().flatten()
+        self.alerts.iter()
     }
 
     /// The frames now come from another source than the calibration's (a restart, a
@@ -488,24 +485,19 @@ impl SubjectPipeline {
     /// [`Self::alerts`]), and the next frame starts afresh (filters restart,
     /// calibration is kept).
     pub fn source_reset(&mut self) {
-        self.alerts = [None; MAX_PIPELINE_EVENTS];
+        self.alerts.clear();
         self.interrupt_alerts();
         self.last_sequence = None;
     }
 
     fn interrupt_alerts(&mut self) {
         let sequence = self.last_sequence.unwrap_or(0);
-        let mut slots = self.alerts.iter_mut().filter(|a| a.is_none());
         for alert in self.monitor.interrupt(sequence) {
-            if let Some(slot) = slots.next() {
-                *slot = Some(*alert);
-            }
+            self.alerts.push(*alert);
         }
         self.ergonomics.interrupt(sequence);
         for alert in self.ergonomics.alerts() {
-            if let Some(slot) = slots.next() {
-                *slot = Some(*alert);
-            }
+            self.alerts.push(*alert);
         }
     }
 
@@ -514,9 +506,19 @@ impl SubjectPipeline {
         self.interrupt_alerts();
     }
 
-    /// Processes one checked frame (see `ingest`).
-    pub fn process(&mut self, model: &Model, frame: &ImuFrame) -> Result<Outcome, RneaError> {
-        self.alerts = [None; MAX_PIPELINE_EVENTS];
+    /// Processes one checked frame (see `ingest`). The loads stage's Newton–Euler
+    /// results go to `data` (Pinocchio's split: what a frame computes is not kept
+    /// between frames, so the pipelines one thread runs in turn share one `Data`, which
+    /// stays in its caches); they are valid for this frame's output until `data` is
+    /// used again. `named[0..3]` are the L5/S1 extension, lateral flexion and twist,
+    /// N m; with root pelvis the frames below L5/S1 hold zero.
+    pub fn process(
+        &mut self,
+        model: &Model,
+        frame: &ImuFrame,
+        data: &mut Data,
+    ) -> Result<Outcome, RneaError> {
+        self.alerts.clear();
         self.ergonomics.clear_outputs();
         let inherited = self.calibration_unverified();
         let step = self.calibrator.process(frame, &self.raw.q, &mut self.calibration);
@@ -590,7 +592,7 @@ impl SubjectPipeline {
             self.load_schedule.copy_within(1.., 0);
             self.load_pending -= 1;
         }
-        let l5s1 = self.loads.process(model, &self.state, &mut self.data)?;
+        let l5s1 = self.loads.process(model, &self.state, data)?;
         self.compression_n = l5s1.compression_n;
         self.flags = self.raw.flags | filter_flags | root_flags(self.config.root) | self.headings.flags();
         if self.calibration_unverified() {
@@ -600,8 +602,8 @@ impl SubjectPipeline {
             let events = self
                 .monitor
                 .push(self.estimate_time_ns, frame.sequence, l5s1.values());
-            for (slot, alert) in self.alerts.iter_mut().zip(events) {
-                *slot = Some(*alert);
+            for alert in events {
+                self.alerts.push(*alert);
             }
             self.ergonomics.push(
                 model,
@@ -611,11 +613,8 @@ impl SubjectPipeline {
                 &self.state.base.linear_acc_in_base,
                 self.state.hand_load_kg,
             );
-            let mut free = self.alerts.iter_mut().filter(|a| a.is_none());
             for alert in self.ergonomics.alerts() {
-                if let Some(slot) = free.next() {
-                    *slot = Some(*alert);
-                }
+                self.alerts.push(*alert);
             }
         }
         Ok(outcome)

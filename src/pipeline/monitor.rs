@@ -412,6 +412,43 @@ pub struct Cumulative {
 /// Most events one frame can produce (one per quantity and severity).
 pub const MAX_EVENTS_PER_FRAME: usize = 8;
 
+/// The alert events of one frame, at most `N`. Clearing writes only the count: a
+/// frame without events touches none of the slots.
+#[derive(Debug, Clone, Copy)]
+pub struct Events<const N: usize> {
+    slots: [Option<Alert>; N],
+    len: usize,
+}
+
+impl<const N: usize> Default for Events<N> {
+    fn default() -> Self {
+        Events {
+            slots: [None; N],
+            len: 0,
+        }
+    }
+}
+
+impl<const N: usize> Events<N> {
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Adds `alert`; a full list drops it and returns false.
+    pub fn push(&mut self, alert: Alert) -> bool {
+        let Some(slot) = self.slots.get_mut(self.len) else {
+            return false;
+        };
+        *slot = Some(alert);
+        self.len += 1;
+        true
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &Alert> {
+        self.slots[..self.len].iter().flatten()
+    }
+}
+
 /// The monitor of one subject; fixed-size state, nothing allocated per frame.
 #[derive(Debug, Clone)]
 pub struct Monitor {
@@ -420,7 +457,7 @@ pub struct Monitor {
     in_lift: bool,
     pub cumulative: Cumulative,
     last_ns: Option<u64>,
-    events: [Option<Alert>; MAX_EVENTS_PER_FRAME],
+    events: Events<MAX_EVENTS_PER_FRAME>,
 }
 
 impl Monitor {
@@ -431,28 +468,26 @@ impl Monitor {
             in_lift: false,
             cumulative: Cumulative::default(),
             last_ns: None,
-            events: [None; MAX_EVENTS_PER_FRAME],
+            events: Events::default(),
         }
     }
 
     /// Ends running episodes (the stream broke off: a long gap, a lost source): every
     /// active alert gets its end event, at the last sample judged. Totals are kept.
     pub fn interrupt(&mut self, sequence: u64) -> impl Iterator<Item = &Alert> {
-        self.events = [None; MAX_EVENTS_PER_FRAME];
+        self.events.clear();
         let end_ns = self.last_ns.unwrap_or(0);
-        let mut n = 0;
         for (qi, q) in Quantity::L5S1.iter().enumerate() {
             for (si, severity) in Severity::BOTH.into_iter().enumerate() {
                 let level = self.limits.levels(*q).at(severity);
                 if let (Some(e), Some(level)) = (self.detectors[qi][si].interrupt(end_ns), level) {
-                    self.events[n] = Some(e.alert(*q, severity, level, sequence));
-                    n += 1;
+                    self.events.push(e.alert(*q, severity, level, sequence));
                 }
             }
         }
         self.detectors = [[Detector::default(); 2]; 4];
         self.last_ns = None;
-        self.events.iter().flatten()
+        self.events.iter()
     }
 
     /// Judges one sample of `[extension, lateral flexion, twist, compression]` at time
@@ -460,8 +495,7 @@ impl Monitor {
     pub fn push(&mut self, t_ns: u64, sequence: u64, values: [f64; 4]) -> impl Iterator<Item = &Alert> {
         let dt = self.last_ns.map_or(0.0, |l| t_ns.saturating_sub(l) as f64 * 1e-9);
         self.last_ns = Some(t_ns);
-        self.events = [None; MAX_EVENTS_PER_FRAME];
-        let mut n_events = 0;
+        self.events.clear();
         let min_ns = (self.limits.min_duration_s * 1e9) as u64;
         let c = &mut self.cumulative;
         c.frames += 1;
@@ -491,14 +525,11 @@ impl Monitor {
                 };
                 let d = &mut self.detectors[qi][si];
                 if let Some(e) = d.judge(v, level, t_ns, dt, min_ns, self.limits.hysteresis) {
-                    if n_events < MAX_EVENTS_PER_FRAME {
-                        self.events[n_events] = Some(e.alert(*q, severity, level, sequence));
-                        n_events += 1;
-                    }
+                    self.events.push(e.alert(*q, severity, level, sequence));
                 }
             }
         }
-        self.events.iter().flatten()
+        self.events.iter()
     }
 
     /// Alerts currently active: (quantity, severity).

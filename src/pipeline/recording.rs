@@ -14,7 +14,7 @@ use ergostream_proto::{ImuFrame, SensorSite, N_JOINT_VARIABLES, N_NAMED_OUTPUTS}
 use super::monitor::Alert;
 use super::offline::OfflinePipeline;
 use super::{Outcome, PipelineConfig, PipelineError, SubjectPipeline};
-use crate::dynamics::RneaError;
+use crate::dynamics::{Data, RneaError};
 use crate::ingest::{FrameCheck, IngestCounts, Rejection};
 use crate::model::Model;
 
@@ -229,6 +229,8 @@ impl fmt::Display for FrameScreen {
 enum Assembly {
     Live {
         pipeline: Box<SubjectPipeline>,
+        /// Its Newton–Euler results.
+        data: Box<Data>,
         /// The filter's delay, frames.
         delay_frames: u64,
         /// Hand-load changes not yet handed to the pipeline (sensor time ns, kg).
@@ -261,6 +263,7 @@ impl RecordingRun {
                 let delay_frames = (pipeline.delay_ns as f64 * 1e-9 * config.rate_hz).round() as u64;
                 Assembly::Live {
                     pipeline: Box::new(pipeline),
+                    data: Box::new(Data::new(model)),
                     delay_frames,
                     pending: VecDeque::new(),
                 }
@@ -309,6 +312,7 @@ impl RecordingRun {
         match &mut self.assembly {
             Assembly::Live {
                 pipeline,
+                data,
                 delay_frames,
                 pending,
             } => {
@@ -323,7 +327,7 @@ impl RecordingRun {
                 if self.screen.check(f).is_err() {
                     return Ok(());
                 }
-                match pipeline.process(model, f)? {
+                match pipeline.process(model, f, data)? {
                     Outcome::WaitingForNPose(..) | Outcome::Calibrated { .. } => return Ok(()),
                     _ => {}
                 }
@@ -336,7 +340,7 @@ impl RecordingRun {
                     q: to_array(&pipeline.state.q),
                     hand_load_kg: pipeline.state.hand_load_kg,
                     base_acc_in_base: pipeline.state.base.linear_acc_in_base.into(),
-                    named: to_array(&pipeline.data.named),
+                    named: to_array(&data.named),
                     compression_n: pipeline.compression_n,
                 });
             }

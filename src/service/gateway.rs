@@ -21,6 +21,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 use super::subject::{Gone, Outputs, SubjectTask};
 use super::{ServiceError, SubjectError, SubjectReport};
 use crate::clock::monotonic_ns;
+use crate::dynamics::Data;
 use crate::ipc::{
     sweep_dead_nodes, GatewayPublisher, GatewaySubscriber, IpcError, IpcSettings, Origin, SOURCE_LOST_AFTER,
 };
@@ -34,6 +35,8 @@ const UNKNOWN_SUBJECTS_REPORTED: usize = 64;
 
 /// A worker's outputs of one wake, published as one slice per topic.
 struct Batch {
+    /// The joints and loads being written for one subject.
+    frames: Box<(JointFrame, LoadFrame)>,
     joints: (GatewayPublisher<JointFrame>, Vec<JointFrame>),
     loads: (GatewayPublisher<LoadFrame>, Vec<LoadFrame>),
     alerts: (GatewayPublisher<AlertEvent>, Vec<AlertEvent>),
@@ -67,6 +70,7 @@ impl Batch {
     fn new(node: &Node<ipc::Service>, gateway: &str, subjects: usize) -> Result<Self, IpcError> {
         let n = subjects.max(1);
         Ok(Batch {
+            frames: Box::default(),
             joints: (
                 GatewayPublisher::new(node, Topic::Joints, gateway)?,
                 Vec::with_capacity(n),
@@ -105,11 +109,13 @@ impl Batch {
 }
 
 impl Outputs for Batch {
-    fn joints(&mut self, joints: &JointFrame) -> Result<(), IpcError> {
-        stage(&mut self.joints, joints)
+    fn frames(&mut self) -> (&mut JointFrame, &mut LoadFrame) {
+        let (joints, loads) = &mut *self.frames;
+        (joints, loads)
     }
-    fn loads(&mut self, loads: &LoadFrame) -> Result<(), IpcError> {
-        stage(&mut self.loads, loads)
+    fn publish_frames(&mut self) -> Result<(), IpcError> {
+        stage(&mut self.joints, &self.frames.0)?;
+        stage(&mut self.loads, &self.frames.1)
     }
     fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError> {
         stage(&mut self.alerts, alert)
@@ -148,6 +154,9 @@ struct Shard {
     attached: Vec<bool>,
     /// Strangers reported (by the first worker only).
     unknown: ahash::AHashSet<u32>,
+    /// The Newton–Euler results of the subject being processed (one for the shard:
+    /// see [`crate::pipeline::SubjectPipeline::process`]).
+    data: Data,
     report_unknown: bool,
 }
 
@@ -246,6 +255,7 @@ pub fn serve_shard(
         attached: vec![false; tasks.len()],
         unknown: ahash::AHashSet::with_capacity(UNKNOWN_SUBJECTS_REPORTED),
         report_unknown: worker == 0,
+        data: Data::new(model),
         tasks,
     };
     let waitset = WaitSetBuilder::new()
@@ -368,7 +378,7 @@ fn wake(
                     }
                     s.last_frame_ns[i] = now_ns;
                     s.attached[i] = true;
-                    t.frame(model, frame, origin, now_ns, out)
+                    t.frame(model, frame, origin, now_ns, &mut s.data, out)
                         .map_err(|e| failed(t.subject, e))?;
                 }
                 drop(slice);

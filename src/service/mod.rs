@@ -29,7 +29,7 @@ pub use config::{ConfigError, InvalidConfig, ServiceConfig, SubjectConfig};
 pub use wire::{alert_event, fill_outputs};
 
 use crate::clock::monotonic_ns;
-use crate::dynamics::RneaError;
+use crate::dynamics::{Data, RneaError};
 use crate::ingest::{run_stream, StreamEvent};
 use crate::ipc::{IpcError, IpcSettings, StreamPublisher, StreamSubscriber};
 use crate::model::Model;
@@ -106,6 +106,7 @@ pub struct SubjectTopics {
     pub cumulative: StreamPublisher<CumulativeLoad>,
     pub scores: StreamPublisher<ScoreFrame>,
     pub lifts: StreamPublisher<LiftEvent>,
+    frames: Box<(JointFrame, LoadFrame)>,
 }
 
 impl SubjectTopics {
@@ -117,16 +118,19 @@ impl SubjectTopics {
             cumulative: StreamPublisher::new(node, Topic::Cumulative, subject)?,
             scores: StreamPublisher::new(node, Topic::Scores, subject)?,
             lifts: StreamPublisher::new(node, Topic::Lifts, subject)?,
+            frames: Box::default(),
         })
     }
 }
 
 impl Outputs for SubjectTopics {
-    fn joints(&mut self, joints: &JointFrame) -> Result<(), IpcError> {
-        self.joints.send(joints).map(drop)
+    fn frames(&mut self) -> (&mut JointFrame, &mut LoadFrame) {
+        let (joints, loads) = &mut *self.frames;
+        (joints, loads)
     }
-    fn loads(&mut self, loads: &LoadFrame) -> Result<(), IpcError> {
-        self.loads.send(loads).map(drop)
+    fn publish_frames(&mut self) -> Result<(), IpcError> {
+        self.joints.send(&self.frames.0)?;
+        self.loads.send(&self.frames.1).map(drop)
     }
     fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError> {
         self.alerts.send(alert).map(drop)
@@ -157,6 +161,7 @@ pub fn serve_subject(
     let control = StreamSubscriber::<Control>::new(&node, Topic::Control, subject)?;
     let mut out = SubjectTopics::new(&node, subject)?;
     let mut task = SubjectTask::new(model, config, cumulative_period_s, subject)?;
+    let mut data = Data::new(model);
     let end = run_stream(&node, &imu, Some(stop), |event| -> Result<_, SubjectError> {
         match event {
             StreamEvent::Frame(frame) | StreamEvent::History(frame) => {
@@ -167,7 +172,14 @@ pub fn serve_subject(
                 while let Ok(Some(c)) = control.receive() {
                     task.control(&c);
                 }
-                task.frame(model, frame, imu.last_origin(), monotonic_ns(), &mut out)?;
+                task.frame(
+                    model,
+                    frame,
+                    imu.last_origin(),
+                    monotonic_ns(),
+                    &mut data,
+                    &mut out,
+                )?;
             }
             StreamEvent::Live => task.live(),
             StreamEvent::Lost => task.gone(Gone::Lost, &mut out)?,

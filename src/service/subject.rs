@@ -10,6 +10,7 @@ use super::source::{NewSource, SourceTracker, SourceVerdict};
 use super::wire::{alert_event, fill_outputs, lift_event, score_frame};
 use super::{SubjectError, SubjectReport};
 use crate::describe::{describe_alert, describe_lift};
+use crate::dynamics::Data;
 use crate::ingest::FrameCheck;
 use crate::ipc::{IpcError, Origin};
 use crate::model::Model;
@@ -17,10 +18,14 @@ use crate::pipeline::calibrate::{LayoutSource, MissingSensor, SourceCheck, Sourc
 use crate::pipeline::monitor::Phase;
 use crate::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
 
-/// Where a subject's outputs go.
+/// Where a subject's outputs go. The sink holds the joints and loads frames an output is
+/// written into (one pair for all the subjects it serves, so a subject's output is not
+/// first written into memory of its own).
 pub trait Outputs {
-    fn joints(&mut self, joints: &JointFrame) -> Result<(), IpcError>;
-    fn loads(&mut self, loads: &LoadFrame) -> Result<(), IpcError>;
+    /// The frames the next joints and loads are written into.
+    fn frames(&mut self) -> (&mut JointFrame, &mut LoadFrame);
+    /// Publishes the joints and loads written into [`Self::frames`].
+    fn publish_frames(&mut self) -> Result<(), IpcError>;
     fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError>;
     fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError>;
     fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError>;
@@ -48,8 +53,6 @@ pub struct SubjectTask {
     pipeline: SubjectPipeline,
     check: FrameCheck,
     sources: SourceTracker,
-    joints: JointFrame,
-    loads: LoadFrame,
     cumulative_period_ns: u64,
     next_cumulative_ns: u64,
     waiting_logged: bool,
@@ -91,8 +94,6 @@ impl SubjectTask {
             pipeline,
             check: FrameCheck::default(),
             sources: SourceTracker::default(),
-            joints: JointFrame::default(),
-            loads: LoadFrame::default(),
             cumulative_period_ns: (cumulative_period_s * 1e9) as u64,
             next_cumulative_ns: 0,
             waiting_logged: false,
@@ -174,13 +175,15 @@ impl SubjectTask {
         }
     }
 
-    /// One IMU frame from `origin`, received at `now_ns` (CLOCK_MONOTONIC).
+    /// One IMU frame from `origin`, received at `now_ns` (CLOCK_MONOTONIC); `data`
+    /// holds the Newton–Euler pass of its output (see [`SubjectPipeline::process`]).
     pub fn frame(
         &mut self,
         model: &Model,
         frame: &ImuFrame,
         origin: Option<Origin>,
         now_ns: u64,
+        data: &mut Data,
         out: &mut impl Outputs,
     ) -> Result<(), SubjectError> {
         let subject = self.subject;
@@ -232,7 +235,7 @@ impl SubjectTask {
             }
             return Ok(());
         }
-        let outcome = self.pipeline.process(model, frame)?;
+        let outcome = self.pipeline.process(model, frame, data)?;
         if self.pipeline.missing_sensor() != self.missing_logged {
             self.missing_logged = self.pipeline.missing_sensor();
             if let Some(m) = self.missing_logged {
@@ -280,9 +283,9 @@ impl SubjectTask {
         if self.pipeline.calibration_unverified() {
             self.report.unverified_outputs += 1;
         }
-        fill_outputs(model, &self.pipeline, frame, &mut self.joints, &mut self.loads);
-        out.joints(&self.joints)?;
-        out.loads(&self.loads)?;
+        let (joints, loads) = out.frames();
+        fill_outputs(model, &self.pipeline, data, frame, joints, loads);
+        out.publish_frames()?;
         self.report.outputs += 1;
         let ergonomics = &self.pipeline.ergonomics;
         if let Some(l) = &ergonomics.lift_score {

@@ -9,6 +9,7 @@ use crate::pipeline::ergonomics::{HandGeometry, LiftScore, ScoreSample};
 use crate::scores::niosh::{Coupling, End, EndResult, WorkDuration};
 use crate::scores::Side;
 
+use crate::dynamics::Data;
 use crate::model::Model;
 use crate::pipeline::monitor::{Alert, Phase};
 use crate::pipeline::SubjectPipeline;
@@ -159,11 +160,13 @@ pub fn lift_event(subject: u32, l: &LiftScore) -> LiftEvent {
     }
 }
 
-/// Copies the pipeline's last output into the wire frames, with `model`'s named angles
+/// Copies the pipeline's last output (`data`: the Newton–Euler results its last
+/// [`SubjectPipeline::process`] wrote) into the wire frames, with `model`'s named angles
 /// ([`check_model`]) gathered from `q` (no allocation).
 pub fn fill_outputs(
     model: &Model,
     p: &SubjectPipeline,
+    data: &Data,
     frame: &ImuFrame,
     joints: &mut JointFrame,
     loads: &mut LoadFrame,
@@ -192,10 +195,10 @@ pub fn fill_outputs(
     loads.flags = p.flags;
     loads.hand_load_kg = p.state.hand_load_kg;
     loads.l5s1_compression_n = p.compression_n;
-    loads.named.copy_from_slice(&p.data.named);
-    loads.tau.copy_from_slice(&p.data.tau);
-    for i in 0..N_FRAMES.min(p.data.force.len()) {
-        loads.force_frame[i] = p.data.force[i].into();
-        loads.moment_frame[i] = p.data.moment[i].into();
+    loads.named.copy_from_slice(&data.named);
+    loads.tau.copy_from_slice(&data.tau);
+    for i in 0..N_FRAMES.min(data.force.len()) {
+        loads.force_frame[i] = data.force[i].into();
+        loads.moment_frame[i] = data.moment[i].into();
     }
 }
