@@ -22,13 +22,13 @@ use ergostream::pipeline::loads::LoadsStage;
 use ergostream::pipeline::monitor::Limits;
 use ergostream::pipeline::{filter_choice, Outcome, PipelineConfig, Root, SubjectPipeline};
 use ergostream::service::fill_outputs;
+use ergostream::sim::publish::{SimConfig, Simulation};
 use ergostream::sim::suit::Noise;
-use ergostream::simulate::{Session, SimConfig};
 use ergostream_proto::{ImuFrame, JointFrame, LoadFrame};
 
 fn frames() -> (ergostream::model::Model, Vec<ImuFrame>) {
     let args = SimConfig::offline("stoop-asymmetric-close", Noise::Typical, 1, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
+    let mut session = Simulation::new(&args).unwrap();
     let model = session.model.clone();
     let frames = (0..650u64)
         .filter_map(|k| session.step(0, k, k * 10_000_000).unwrap().0)
@@ -183,7 +183,7 @@ fn bench(c: &mut Criterion) {
         c.bench_function(name, |b| {
             b.iter(|| {
                 n += 1;
-                e.push(&model, n * 10_000_000, n, black_box(&q0), &up, 0.0);
+                e.process(&model, n * 10_000_000, n, black_box(&q0), &up, 0.0);
                 black_box(e.sample.is_some())
             })
         });

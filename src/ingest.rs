@@ -13,13 +13,13 @@ use ergostream_proto::{ImuFrame, N_SENSORS};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::bridge::zenoh::wire::Wire;
-use crate::ipc::{GatewaySubscriber, IpcError, StreamSubscriber, SOURCE_LOST_AFTER};
+use crate::ipc::{GatewaySubscriber, IpcFrameError, IpcSetupError, StreamSubscriber, SOURCE_LOST_AFTER};
+use ergostream_proto::plausible::{self, Implausible};
+use ergostream_proto::Message;
 
 /// A forward time step larger than this counts as a time jump, ns.
 pub const TIME_JUMP_NS: u64 = 1_000_000_000;
-/// A quaternion norm this far from 1 is not a rotation.
-pub const UNIT_TOLERANCE: f32 = 1e-3;
+pub use ergostream_proto::plausible::UNIT_TOLERANCE;
 
 /// Why a frame was not passed on.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +27,13 @@ pub enum Rejection {
     NonFinite { sensor: usize, field: &'static str },
     NotUnit { sensor: usize, norm: f32 },
     UnknownSensors { mask: u32 },
+    /// A component beyond the plausibility bound `max` ([`ergostream_proto::plausible`]).
+    OutOfRange {
+        sensor: usize,
+        field: &'static str,
+        value: f32,
+        max: f64,
+    },
     Duplicate { sequence: u64 },
     OutOfOrder { last: u64, got: u64 },
     TimeBackward { last_ns: u64, got_ns: u64 },
@@ -42,6 +49,12 @@ impl fmt::Display for Rejection {
             Rejection::UnknownSensors { mask } => {
                 write!(f, "valid mask {mask:#x} names sensors beyond {N_SENSORS}")
             }
+            Rejection::OutOfRange {
+                sensor,
+                field,
+                value,
+                max,
+            } => write!(f, "sensor {sensor}: `{field}` {value:e} is beyond ±{max}"),
             Rejection::Duplicate { sequence } => write!(f, "sequence {sequence} received twice"),
             Rejection::OutOfOrder { last, got } => write!(f, "sequence {got} after {last}"),
             Rejection::TimeBackward { last_ns, got_ns } => {
@@ -98,29 +111,22 @@ impl FrameCheck {
     }
 
     fn inspect(&mut self, frame: &ImuFrame) -> Result<(), Rejection> {
-        if frame.valid_mask >> N_SENSORS != 0 {
-            return Err(Rejection::UnknownSensors {
-                mask: frame.valid_mask,
-            });
-        }
-        for (i, s) in frame.samples.iter().enumerate() {
-            if frame.valid_mask & (1 << i) == 0 {
-                continue;
-            }
-            for (field, values) in [
-                ("orientation_wxyz", &s.orientation_wxyz[..]),
-                ("free_acc_world", &s.free_acc_world[..]),
-                ("gyro_sensor", &s.gyro_sensor[..]),
-            ] {
-                if values.iter().any(|v| !v.is_finite()) {
-                    return Err(Rejection::NonFinite { sensor: i, field });
-                }
-            }
-            let norm = s.orientation_wxyz.iter().map(|v| v * v).sum::<f32>().sqrt();
-            if (norm - 1.0).abs() > UNIT_TOLERANCE {
-                return Err(Rejection::NotUnit { sensor: i, norm });
-            }
-        }
+        plausible::check_frame(frame).map_err(|e| match e {
+            Implausible::UnknownSensors { mask } => Rejection::UnknownSensors { mask },
+            Implausible::NonFinite { sensor, field } => Rejection::NonFinite { sensor, field },
+            Implausible::NotUnit { sensor, norm } => Rejection::NotUnit { sensor, norm },
+            Implausible::OutOfRange {
+                sensor,
+                field,
+                value,
+                max,
+            } => Rejection::OutOfRange {
+                sensor,
+                field,
+                value,
+                max,
+            },
+        })?;
         if let Some(last) = self.last_sequence {
             if frame.sequence == last {
                 return Err(Rejection::Duplicate { sequence: last });
@@ -200,7 +206,7 @@ impl<F, E> Handler<F, E> {
     ) -> bool
     where
         F: FnMut(StreamEvent<'_, T>) -> Result<CallbackProgression, E>,
-        E: From<IpcError>,
+        E: From<IpcSetupError> + From<IpcFrameError>,
     {
         loop {
             match sub.receive() {
@@ -243,7 +249,7 @@ pub fn run_stream<T, E>(
 ) -> Result<StreamEnd, E>
 where
     T: fmt::Debug + ZeroCopySend + Copy + 'static,
-    E: From<IpcError>,
+    E: From<IpcSetupError> + From<IpcFrameError>,
 {
     let stop_requested = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
     let waitset = WaitSetBuilder::new()
@@ -253,10 +259,10 @@ where
             SignalHandlingMode::HandleTerminationRequests
         })
         .create::<ipc::Service>()
-        .map_err(IpcError::WaitSet)?;
+        .map_err(IpcSetupError::WaitSet)?;
     let guard = waitset
         .attach_deadline(&sub.listener, SOURCE_LOST_AFTER)
-        .map_err(IpcError::Attach)?;
+        .map_err(IpcSetupError::Attach)?;
     let mut handler = Handler { on, failure: None };
     let mut live = false;
     let mut stopped = false;
@@ -311,7 +317,7 @@ where
         _ if stop_requested() => Ok(StreamEnd::Signal),
         _ if stopped => Ok(StreamEnd::Stopped),
         Ok(_) => Ok(StreamEnd::Signal),
-        Err(e) => Err(IpcError::Wait(e).into()),
+        Err(e) => Err(IpcFrameError::Wait(e).into()),
     }
 }
 
@@ -330,19 +336,19 @@ pub fn run_gateway_stream<T, E>(
     on: impl FnMut(StreamEvent<'_, T>) -> Result<CallbackProgression, E>,
 ) -> Result<StreamEnd, E>
 where
-    T: Wire,
-    E: From<IpcError>,
+    T: Message,
+    E: From<IpcSetupError> + From<IpcFrameError>,
 {
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
-        .map_err(IpcError::WaitSet)?;
+        .map_err(IpcSetupError::WaitSet)?;
     let _notified = waitset
         .attach_notification(&sub.listener)
-        .map_err(IpcError::Attach)?;
+        .map_err(IpcSetupError::Attach)?;
     let tick = waitset
         .attach_interval(GATEWAY_LOST_CHECK)
-        .map_err(IpcError::Attach)?;
+        .map_err(IpcSetupError::Attach)?;
     let mut handler = Handler { on, failure: None };
     let (mut live, mut seen, mut stopped) = (false, false, false);
     let mut last_ns = 0;
@@ -362,7 +368,7 @@ where
                 }
             };
             for v in slice.values().iter().filter(|v| v.subject() == subject) {
-                last_ns = crate::clock::monotonic_ns();
+                last_ns = crate::support::clock::monotonic_ns();
                 seen = true;
                 frames += 1;
                 if !live {
@@ -385,7 +391,7 @@ where
         } else if frames > 0 {
             death_pending = false;
         }
-        let silent_ns = crate::clock::monotonic_ns().saturating_sub(last_ns);
+        let silent_ns = crate::support::clock::monotonic_ns().saturating_sub(last_ns);
         if id.has_event_from(&tick) && live && silent_ns > SOURCE_LOST_AFTER.as_nanos() as u64 {
             live = false;
             if handler.call::<T>(StreamEvent::Lost) {
@@ -417,6 +423,6 @@ where
     match result {
         _ if stopped => Ok(StreamEnd::Stopped),
         Ok(_) => Ok(StreamEnd::Signal),
-        Err(e) => Err(IpcError::Wait(e).into()),
+        Err(e) => Err(IpcFrameError::Wait(e).into()),
     }
 }

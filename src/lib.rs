@@ -27,24 +27,18 @@
 //!
 //! The wire types of `ergostream_proto` keep their published names and layout.
 
-pub mod batch;
-pub mod bench;
+pub mod analysis;
 pub mod bridge;
-pub mod clock;
 pub mod dashboard;
-pub mod describe;
 pub mod dynamics;
-pub mod evaluate;
-pub mod files;
-#[doc(hidden)]
-pub mod fuzz;
+pub mod ergo;
 pub mod ingest;
+pub mod interchange;
 pub mod ipc;
 pub mod model;
 pub mod pipeline;
 pub mod scores;
 pub mod service;
-pub mod session;
 pub mod sim;
-pub mod simulate;
-pub mod text;
+pub mod support;
+pub mod tools;

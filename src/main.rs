@@ -26,7 +26,7 @@ fn main() -> std::process::ExitCode {
     match cli::run(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", ergostream::describe::error_chain(e.as_ref()));
+            eprintln!("error: {}", ergostream::support::text::error_chain(e.as_ref()));
             std::process::ExitCode::FAILURE
         }
     }

@@ -5,12 +5,10 @@
 
 mod common;
 
-use std::process::Stdio;
 use std::time::Duration;
 
-use common::procs::{
-    ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Prefix, Proc,
-};
+use common::procs::{wait_for, Prefix};
+use common::scenario::Scenario;
 use ergostream_proto::{ScoreFrame, NOT_MEASURED};
 
 use ergostream::dynamics::{forward_kinematics, Data, Pose};
@@ -22,10 +20,10 @@ use ergostream::pipeline::calibrate::LayoutSource;
 use ergostream::pipeline::ergonomics::{Ergonomics, ErgonomicsConfig, LiftScore, ScoreSample};
 use ergostream::pipeline::monitor::{Alert, Limits, Phase, Quantity, Severity};
 use ergostream::pipeline::{PipelineConfig, SubjectPipeline, DEFAULT_ROOT};
+use ergostream::sim::publish::{SimConfig, Simulation};
 use ergostream::sim::suit::Noise;
 use ergostream::sim::tasks::PAPER_TASKS;
 use ergostream::sim::{Keyframe, Movement};
-use ergostream::simulate::{Session, SimConfig};
 use nalgebra::{Matrix3, Vector3};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -51,7 +49,7 @@ fn run(task: &str, movement: Option<Movement>, seconds: f64, layout: SensorLayou
         layout,
         ..SimConfig::offline(task, Noise::None, 7, BodySpec::default())
     };
-    let mut session = Session::new(&sim).unwrap();
+    let mut session = Simulation::new(&sim).unwrap();
     if let Some(m) = movement {
         session.movement = m;
     }
@@ -403,24 +401,15 @@ fn parts_without_sensors_are_not_scored() {
 #[test]
 fn the_service_publishes_each_lift_and_the_scores_on_their_topics() {
     let prefix = Prefix::new("ergonomics");
-    let (mut run, run_log) = start_service(&prefix, 6);
-    let collect = |topic: &str, count: &str| {
-        let mut args = vec!["subscribe", topic, "--subject", "6", "--format", "jsonl"];
-        if !count.is_empty() {
-            args.extend(["--count", count]);
-        }
-        spawn_collecting(&mut ergostream(&prefix, &args))
-    };
-    let (mut lifts, lifts_out, lifts_err) = collect("lifts", "1");
+    let mut s = Scenario::run(&prefix, &["--subject-id", "6"]);
+    let topic = ["--subject", "6", "--format", "jsonl"];
+    let lifts = s.subscribe(&[&["lifts", "--count", "1"][..], &topic].concat());
     // At `--speed 2` the 700 frames span 3.5 s of sensor time: about 30 score samples
     // after the calibration.
-    let (mut scores, scores_out, scores_err) = collect("scores", "20");
-    let (alerts, alerts_out, alerts_err) = collect("alerts", "");
-    wait_for("subscribers", Duration::from_secs(20), || {
-        subscribed(&lifts_err) && subscribed(&scores_err) && subscribed(&alerts_err)
-    });
-    let args = [
-        "simulate",
+    let scores = s.subscribe(&[&["scores", "--count", "20"][..], &topic].concat());
+    let alerts = s.subscribe(&[&["alerts"][..], &topic].concat());
+    s.wait_ready();
+    s.simulate(&[
         "--first-subject",
         "6",
         "--task",
@@ -431,14 +420,12 @@ fn the_service_publishes_each_lift_and_the_scores_on_their_topics() {
         "700",
         "--speed",
         "2",
-    ];
-    let mut sim = Proc(ergostream(&prefix, &args).stderr(Stdio::null()).spawn().unwrap());
-    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
-    assert!(wait_exit(&mut lifts, Duration::from_secs(20)).success());
-    assert!(wait_exit(&mut scores, Duration::from_secs(20)).success());
+    ]);
+    s.wait_done(lifts);
+    s.wait_done(scores);
 
     // JSON: NaN (the LI beyond the range) is written as null.
-    let lift: serde_json::Value = serde_json::from_str(&lifts_out.lock().unwrap()[0]).unwrap();
+    let lift: serde_json::Value = s[lifts].json().remove(0);
     let num = |path: &[&str]| path.iter().fold(&lift, |v, k| &v[*k]).as_f64();
     assert_eq!((num(&["subject_id"]), num(&["load_kg"])), (Some(6.0), Some(10.0)));
     // The in-process figures of this task (noise-free): origin H 3.0 cm, V 22.9 cm;
@@ -460,12 +447,7 @@ fn the_service_publishes_each_lift_and_the_scores_on_their_topics() {
         ergostream_proto::niosh_flags::H_BEYOND
     );
 
-    let scores: Vec<ScoreFrame> = scores_out
-        .lock()
-        .unwrap()
-        .iter()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let scores: Vec<ScoreFrame> = s[scores].json();
     assert_eq!(scores.len(), 20);
     for w in scores.windows(2) {
         assert_eq!(
@@ -482,7 +464,8 @@ fn the_service_publishes_each_lift_and_the_scores_on_their_topics() {
         .all(|s| s.rula_neck != NOT_MEASURED && s.reba_legs != NOT_MEASURED));
     // The lift's index alert, start and end, on the alerts topic.
     wait_for("the lifting index alerts", Duration::from_secs(10), || {
-        alerts_out
+        s[alerts]
+            .out
             .lock()
             .unwrap()
             .iter()
@@ -491,10 +474,7 @@ fn the_service_publishes_each_lift_and_the_scores_on_their_topics() {
             .count()
             >= 4
     });
-    drop(alerts);
-    sigterm(&run);
-    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
-    let log = run_log.lock().unwrap().join("\n");
+    let log = s.stop();
     assert!(log.contains("1 lifts scored"), "{log}");
     assert!(log.contains("lift of 10.0 kg"), "{log}");
     assert!(log.contains("beyond the NIOSH equation's range"), "{log}");

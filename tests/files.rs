@@ -595,13 +595,13 @@ fn errors_quote_at_most_80_characters_of_the_offending_text() {
 /// at that record, not an abort in the allocator.
 #[test]
 fn a_huge_length_inside_a_session_record_is_refused_without_allocating_it() {
-    use ergostream::session::format::{Header, Record, SessionWriter};
+    use ergostream::ergo::format::{Header, Record, SessionWriter};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("crafted.ergo");
     let mut bytes = Vec::new();
     let header = Header::new(1, "paper", "test", 100.0);
     let mut w = SessionWriter::new(&mut bytes, &header).unwrap();
-    w.write(&Record::Annotation(ergostream::session::format::Annotation {
+    w.write(&Record::Annotation(ergostream::ergo::format::Annotation {
         timestamp_ns: 0,
         text: "a".into(),
     }))

@@ -11,7 +11,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use common::procs::{collect, ergostream, sigterm, wait_exit, wait_for, Lines, Prefix, Proc};
+use common::procs::{ergostream, wait_for, Lines, Prefix, Proc};
+use common::scenario::Scenario;
 use ergostream::ipc::{GatewaySubscriber, IpcSettings};
 use ergostream_proto::{LoadFrame, Topic};
 
@@ -127,13 +128,8 @@ fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
         ),
     )
     .unwrap();
-    let mut run = Proc(
-        ergostream(&prefix, &["run", "--config", config.to_str().unwrap()])
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let log = collect(run.0.stderr.take().unwrap());
+    let mut sc = Scenario::run(&prefix, &["--config", config.to_str().unwrap()]);
+    let log = sc.service().err.clone();
     wait_for("the service's subjects", Duration::from_secs(30), || {
         count(&log, "waiting for a still N-pose to calibrate") == SUBJECTS as usize
     });
@@ -168,9 +164,7 @@ fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
     assert_eq!(count(&log, "subject=41"), 1);
     stop.store(true, Ordering::Relaxed);
     let got = subscriber.join().unwrap();
-    sigterm(&run);
-    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
-    std::thread::sleep(Duration::from_millis(100));
+    sc.stop();
 
     assert_eq!(
         got.len(),
@@ -215,16 +209,11 @@ fn a_gateway_service_serves_every_subject_and_reports_a_killed_generator() {
 #[test]
 fn simulated_suits_and_calibration_requests_reach_their_subjects_through_the_gateway() {
     let prefix = Prefix::new("gwsend");
-    let mut run = Proc(
-        ergostream(
-            &prefix,
-            &["run", "--subject-id", "7", "--subject-id", "8", "--gateway", "g"],
-        )
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
+    let mut sc = Scenario::run(
+        &prefix,
+        &["--subject-id", "7", "--subject-id", "8", "--gateway", "g"],
     );
-    let log = collect(run.0.stderr.take().unwrap());
+    let log = sc.service().err.clone();
     wait_for("the service", Duration::from_secs(30), || {
         count(&log, "worker serving") == 2
     });
@@ -278,10 +267,7 @@ fn simulated_suits_and_calibration_requests_reach_their_subjects_through_the_gat
     wait_for("both subjects calibrated", Duration::from_secs(20), || {
         subjects_from(&log, 0, "calibrated from the N-pose").len() == 2
     });
-    sigterm(&run);
-    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
-    std::thread::sleep(Duration::from_millis(100));
-    let log = log.lock().unwrap().join("\n");
+    let log = sc.stop();
     for subject in [7, 8] {
         let line = log
             .lines()
@@ -298,29 +284,9 @@ fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died
     let session = simulated_session(&prefix, dir.path(), "3");
     let s = session.to_str().unwrap();
     refuses_a_bad_gateway_name(&prefix, &["subscribe", "imu", "--gateway", "no/slash"]);
-    let mut sub = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "subscribe",
-                "imu",
-                "--gateway",
-                "g",
-                "--subject",
-                "2",
-                "--format",
-                "jsonl",
-            ],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let (out, err) = (
-        collect(sub.0.stdout.take().unwrap()),
-        collect(sub.0.stderr.take().unwrap()),
-    );
+    let mut sc = Scenario::new(&prefix);
+    let sub = sc.subscribe(&["imu", "--gateway", "g", "--subject", "2", "--format", "jsonl"]);
+    let (out, err) = (sc[sub].out.clone(), sc[sub].err.clone());
     wait_for("the subscriber", Duration::from_secs(20), || {
         count(&err, "subscribed, waiting for frames on gateway `g`") == 1
     });
@@ -333,8 +299,7 @@ fn subscribe_reads_one_subject_of_a_gateway_and_reports_its_source_lost_and_died
     wait_for("source lost and died", Duration::from_secs(20), || {
         count(&err, "source died (publisher process gone)") == 1
     });
-    sigterm(&sub);
-    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
+    sc[sub].stop();
     let err = err.lock().unwrap().join("\n");
     let (live, lost) = (
         err.find("imu source live").expect(&err),

@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use ergostream::model::subject::Subject;
+use ergostream::model::anthropometry::Anthropometry;
 use ergostream::model::{inertia, Model, ModelError, ModelFile, Sex, PRESETS};
 
 fn paper_text() -> &'static str {
@@ -34,8 +34,8 @@ fn paper_model_has_38_variables_and_the_fixed_frames_of_table_1() {
 fn smallest_principal_moment_lies_along_each_segment() {
     for model in [
         paper(),
-        build_subject(Subject::from_anthropometrics(1.82, 95.0, Sex::Male).unwrap()),
-        build_subject(Subject::from_anthropometrics(1.58, 52.0, Sex::Female).unwrap()),
+        build_subject(Anthropometry::from_anthropometrics(1.82, 95.0, Sex::Male).unwrap()),
+        build_subject(Anthropometry::from_anthropometrics(1.58, 52.0, Sex::Female).unwrap()),
     ] {
         for s in &model.segments {
             let (moments, axes) = inertia::principal(&s.inertia_com);
@@ -67,7 +67,7 @@ fn table_4_torso_and_head_are_rotated_into_their_dh_frames() {
     assert_eq!(upper_arm.inertia_com[(0, 0)], 0.0062);
 }
 
-fn build_subject(subject: Subject) -> Model {
+fn build_subject(subject: Anthropometry) -> Model {
     let mut file = ModelFile::parse(paper_text(), "paper").unwrap();
     subject.apply(&mut file).unwrap();
     Model::build(file, "paper").unwrap()
@@ -77,7 +77,7 @@ fn build_subject(subject: Subject) -> Model {
 fn the_preset_is_what_the_paper_subject_generates() {
     let file = ModelFile::parse(paper_text(), "paper").unwrap();
     let mut regenerated = file.clone();
-    Subject::paper().apply(&mut regenerated).unwrap();
+    Anthropometry::paper().apply(&mut regenerated).unwrap();
     assert_eq!(file.lengths, regenerated.lengths);
     assert_eq!(file.segments.len(), regenerated.segments.len());
     for (a, b) in file.segments.iter().zip(&regenerated.segments) {
@@ -117,7 +117,7 @@ fn paper_subject_keeps_tables_3_and_4_as_printed() {
 
 #[test]
 fn scaled_subjects_sum_to_body_mass_and_scale_with_stature() {
-    let s = Subject::from_anthropometrics(1.80, 75.0, Sex::Female).unwrap();
+    let s = Anthropometry::from_anthropometrics(1.80, 75.0, Sex::Female).unwrap();
     let model = build_subject(s.clone());
     assert!((model.total_mass() - 75.0).abs() < 1e-9);
     let data = fk(&model, &vec![0.0; model.nv()]);
@@ -134,21 +134,24 @@ fn scaled_subjects_sum_to_body_mass_and_scale_with_stature() {
     let upper_arm = d.world_from_frame[25].translation.y - d.world_from_frame[28].translation.y;
     assert!((upper_arm - 0.33).abs() < 1e-12);
     // Female and male centres of mass differ (de Leva), masses do not (table 3).
-    let male = build_subject(Subject::from_anthropometrics(1.80, 75.0, Sex::Male).unwrap());
+    let male = build_subject(Anthropometry::from_anthropometrics(1.80, 75.0, Sex::Male).unwrap());
     let com = |m: &Model, n: &str| m.segments.iter().find(|s| s.name == n).unwrap().com;
     assert!((com(&model, "right_thigh") - com(&male, "right_thigh")).norm() > 0.01);
 }
 
 #[test]
 fn subject_errors_name_the_field() {
-    let e = Subject::from_anthropometrics(-1.7, 70.0, Sex::Male)
+    let e = Anthropometry::from_anthropometrics(-1.7, 70.0, Sex::Male)
         .unwrap_err()
         .to_string();
     assert!(e.contains("height") && e.contains("-1.7"), "{e}");
-    let e = Subject::paper().with_length("l99", 0.3).unwrap_err().to_string();
+    let e = Anthropometry::paper()
+        .with_length("l99", 0.3)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("l99"), "{e}");
     let mut file = ModelFile::parse(paper_text(), "paper").unwrap();
-    let e = Subject::from_anthropometrics(1.0, 70.0, Sex::Male)
+    let e = Anthropometry::from_anthropometrics(1.0, 70.0, Sex::Male)
         .unwrap()
         .with_length("l23", 0.9)
         .unwrap()
@@ -373,17 +376,17 @@ fn subjects_outside_the_human_range_are_refused() {
         (1.8, 1e308, "mass = 1e308 kg"),
         (1.8, 0.2, "mass = 0.2 kg"),
     ] {
-        let e = Subject::from_anthropometrics(stature, mass, Sex::Male)
+        let e = Anthropometry::from_anthropometrics(stature, mass, Sex::Male)
             .unwrap_err()
             .to_string();
         assert!(e.contains(needle), "missing `{needle}` in {e}");
     }
-    let e = Subject::paper()
+    let e = Anthropometry::paper()
         .with_length("l27", 1e308)
         .unwrap_err()
         .to_string();
     assert!(e.contains("l27 = 1e308 m"), "{e}");
-    assert!(Subject::paper().with_length("l27", 0.0).is_err());
+    assert!(Anthropometry::paper().with_length("l27", 0.0).is_err());
 }
 
 #[test]
@@ -392,7 +395,7 @@ fn subjects_at_the_ends_of_the_ranges_build() {
     for stature in [STATURE_M.0, STATURE_M.1] {
         for mass in [BODY_MASS_KG.0, BODY_MASS_KG.1] {
             for sex in [Sex::Male, Sex::Female] {
-                build_subject(Subject::from_anthropometrics(stature, mass, sex).unwrap());
+                build_subject(Anthropometry::from_anthropometrics(stature, mass, sex).unwrap());
             }
         }
     }

@@ -23,7 +23,7 @@ fn limits() -> Limits {
 fn run(m: &mut Monitor, values: &[f64]) -> Vec<(usize, ergostream::pipeline::monitor::Alert)> {
     let mut out = Vec::new();
     for (k, v) in values.iter().enumerate() {
-        for a in m.push(k as u64 * 10 * MS, k as u64, [0.0, 0.0, 0.0, *v]) {
+        for a in m.process(k as u64 * 10 * MS, k as u64, [0.0, 0.0, 0.0, *v]) {
             out.push((k, *a));
         }
     }
@@ -154,7 +154,7 @@ fn lateral_and_twist_count_either_side_and_lifts_are_counted() {
         } else {
             0.0
         };
-        n += m.push(k * 10 * MS, k, [ext, 0.0, twist, 500.0]).count();
+        n += m.process(k * 10 * MS, k, [ext, 0.0, twist, 500.0]).count();
     }
     assert_eq!(n, 2, "twist start and end");
     assert_eq!(m.cumulative.lifts, 2);

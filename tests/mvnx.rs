@@ -211,7 +211,7 @@ fn a_fixture_imports_to_its_orientations() {
     );
     assert!(err.contains("RightShoulder, LeftShoulder"), "{err}");
     assert!(err.contains("1 samples with a NaN quaternion"), "{err}");
-    let s = ergostream::session::reader::read(&out).unwrap();
+    let s = ergostream::ergo::reader::read(&out).unwrap();
     assert_eq!(s.header.rate_hz, 60.0);
     let layout = &s.header.sensor_layout;
     assert_eq!(layout.len(), 15, "{layout:?}");
@@ -340,7 +340,7 @@ fn a_simulated_suit_through_mvnx_analyses_like_the_simulator() {
             "--out",
             &sim_file,
         ]);
-        let sim = ergostream::session::reader::read(Path::new(&sim_file)).unwrap();
+        let sim = ergostream::ergo::reader::read(Path::new(&sim_file)).unwrap();
         assert!(!sim.hand_loads.is_empty());
         // The same frames without the hand-load records.
         common::write_motion_only(&sim, Path::new(&p("motion.ergo")));
@@ -731,7 +731,7 @@ fn malformed_files_are_refused_with_offset_and_field() {
         ok && err.contains("cut short at byte") && err.contains("the 5 complete frames before it imported"),
         "{err}"
     );
-    assert_eq!(ergostream::session::reader::read(&out).unwrap().frames.len(), 5);
+    assert_eq!(ergostream::ergo::reader::read(&out).unwrap().frames.len(), 5);
     // A label MVN does not use (a prop) is ignored, and its sensor with it.
     std::fs::write(
         &file,
@@ -743,7 +743,7 @@ fn malformed_files_are_refused_with_offset_and_field() {
         ok && err.contains("sensors Prop1 are none of MVN's 17 body sensors"),
         "{err}"
     );
-    let s = ergostream::session::reader::read(&out).unwrap();
+    let s = ergostream::ergo::reader::read(&out).unwrap();
     assert!(!s.header.sensor_layout.iter().any(|n| n == "head"));
     // A sample of four NaN is a counted skip, not an error.
     std::fs::write(
@@ -773,7 +773,7 @@ fn malformed_files_are_refused_with_offset_and_field() {
     let (ok, _, err) = ergostream(&prefix, &["import", f, "--out", o, "--force"]);
     assert!(ok && err.contains("no samples of left_hand"), "{err}");
     assert!(err.contains("20 samples with a NaN quaternion"), "{err}");
-    let s = ergostream::session::reader::read(&out).unwrap();
+    let s = ergostream::ergo::reader::read(&out).unwrap();
     assert_eq!(s.header.sensor_layout.len(), 14);
     println!("{n_cases} malformed files refused, 2 refused options, 4 accepted with a notice");
 }

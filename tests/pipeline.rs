@@ -1,8 +1,8 @@
 //! The live pipeline in one process: accuracy against the simulator's truth, alerts,
-//! bad input, re-calibration, and the two roots of the Newton–Euler pass.
+//! bad input and the two roots of the Newton–Euler pass (re-calibration:
+//! calibrate.rs).
 
 use ergostream::dynamics::{forward_kinematics, BaseMotion, Data, Pose, State, STANDARD_GRAVITY};
-use ergostream::evaluate::{evaluate, EvaluateConfig};
 use ergostream::ingest::{FrameCheck, Rejection};
 use ergostream::model::spec::BodySpec;
 use ergostream::model::Model;
@@ -11,17 +11,18 @@ use ergostream::pipeline::loads::{LoadsStage, TruthLoads};
 use ergostream::pipeline::{
     base_from_sensor, filter_choice, Outcome, PipelineConfig, Root, SubjectPipeline, DEFAULT_ROOT,
 };
+use ergostream::sim::publish::{SimConfig, Simulation};
 use ergostream::sim::suit::Noise;
 use ergostream::sim::tasks::{movement, PAPER_TASKS};
-use ergostream::simulate::{Session, SimConfig};
+use ergostream::tools::evaluate::{evaluate, EvaluateConfig};
 use ergostream_proto::{flags, ImuFrame, SensorSite};
 use nalgebra::{Matrix3, Vector3};
 
-fn eval(task: &str, noise: Noise, filter: &str) -> ergostream::evaluate::Report {
+fn eval(task: &str, noise: Noise, filter: &str) -> ergostream::tools::evaluate::Report {
     eval_from(task, noise, filter, DEFAULT_ROOT)
 }
 
-fn eval_from(task: &str, noise: Noise, filter: &str, root: Root) -> ergostream::evaluate::Report {
+fn eval_from(task: &str, noise: Noise, filter: &str, root: Root) -> ergostream::tools::evaluate::Report {
     evaluate(&EvaluateConfig {
         task: task.into(),
         noise,
@@ -97,7 +98,7 @@ fn run_edited(
     mut edit: impl FnMut(u64, &mut ImuFrame) -> bool,
 ) -> Vec<(u64, Result<Outcome, Rejection>, u32, f64)> {
     let args = SimConfig::offline(task, Noise::None, 3, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
+    let mut session = Simulation::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
     let mut data = Data::new(&model);
@@ -193,80 +194,13 @@ fn gaps_are_bridged_or_restart_the_filters() {
     assert!(after(400).2 & (flags::WARMING_UP | flags::GAP_BRIDGED) == 0);
 }
 
-/// The stand task is one long N-pose: a requested re-calibration completes after the
-/// hold time and finds the same mounting.
-#[test]
-fn recalibration_on_request() {
-    let args = SimConfig::offline("stand", Noise::Typical, 4, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
-    let model = session.model.clone();
-    let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
-    let mut data = Data::new(&model);
-    let mut calibrations = Vec::new();
-    for k in 0..600 {
-        if k == 300 {
-            p.request_calibration();
-        }
-        let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
-        let Some(frame) = frame else { continue };
-        if let Outcome::Calibrated { .. } | Outcome::Recalibrated { .. } =
-            p.process(&model, &frame, &mut data).unwrap()
-        {
-            calibrations.push((k, p.calibration.clone().unwrap()));
-        }
-    }
-    assert_eq!(
-        calibrations.len(),
-        2,
-        "{:?}",
-        calibrations.iter().map(|c| c.0).collect::<Vec<_>>()
-    );
-    assert!((399..=402).contains(&calibrations[1].0), "{}", calibrations[1].0);
-    // Same suit, same mounting (up to noise and drift).
-    for (a, b) in calibrations[0].1.mount.iter().zip(&calibrations[1].1.mount) {
-        let angle = ((a.transpose() * b).trace() - 1.0).clamp(-2.0, 2.0) / 2.0;
-        assert!(angle.clamp(-1.0, 1.0).acos() < 0.5f64.to_radians());
-    }
-}
-
-/// A re-calibration request is not satisfied by a still posture that is not the
-/// N-pose (here the squat's holds, with a 0.3 s hold time); the next N-pose does.
-#[test]
-fn recalibration_waits_for_the_n_pose() {
-    let args = SimConfig::offline("squat-symmetric-close", Noise::None, 5, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
-    let model = session.model.clone();
-    let mut config = PipelineConfig::default();
-    config.stillness.hold_s = 0.3;
-    let mut p = SubjectPipeline::new(&model, config).unwrap();
-    let mut data = Data::new(&model);
-    let (mut refused, mut recalibrated) = (Vec::new(), Vec::new());
-    for k in 0..1300u64 {
-        if k == 260 {
-            p.request_calibration();
-        }
-        let (frame, _) = session.step(0, k, 1_000_000_000 + k * 10_000_000).unwrap();
-        match p.process(&model, &frame.unwrap(), &mut data).unwrap() {
-            Outcome::RecalibrationRefused { max_angle_rad } => refused.push((k, max_angle_rad)),
-            Outcome::Recalibrated { .. } => recalibrated.push(k),
-            _ => {}
-        }
-    }
-    assert!(
-        !refused.is_empty() && refused.iter().all(|r| r.1 > 0.35),
-        "{refused:?}"
-    );
-    assert_eq!(recalibrated.len(), 1, "{recalibrated:?}");
-    assert!(recalibrated[0] > refused[0].0, "{recalibrated:?} {refused:?}");
-}
-
 /// An alert running when the stream breaks off ends with the break, not never.
 #[test]
 fn an_alert_cut_by_a_long_gap_ends() {
     let mut active_at_gap = false;
     let mut seen = Vec::new();
     let args = SimConfig::offline("stoop-symmetric-far", Noise::None, 6, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
+    let mut session = Simulation::new(&args).unwrap();
     let model = session.model.clone();
     let mut p = SubjectPipeline::new(&model, PipelineConfig::default()).unwrap();
     let mut data = Data::new(&model);
@@ -452,7 +386,7 @@ fn both_roots(
     mut edit: impl FnMut(u64, &mut ImuFrame),
 ) -> (AgainstTruth, AgainstTruth, [f64; 3]) {
     let args = SimConfig::offline(task, noise, 1, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
+    let mut session = Simulation::new(&args).unwrap();
     let model = session.model.clone();
     let pipeline = |root| {
         let config = PipelineConfig {
@@ -591,9 +525,9 @@ fn the_pelvis_root_needs_no_leg_sensors() {
 /// without leg loads.
 #[test]
 fn the_offline_assembly_runs_from_either_root() {
-    use ergostream::pipeline::recording::{Filtering, RecordingRun};
+    use ergostream::pipeline::recording_run::{Filtering, RecordingRun};
     let args = SimConfig::offline("squat-asymmetric-close", Noise::None, 1, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
+    let mut session = Simulation::new(&args).unwrap();
     let model = session.model.clone();
     let mut truth_loads = TruthLoads::new(&model).unwrap();
     let (mut frames, mut truth, mut loads) = (Vec::new(), Vec::new(), Vec::<(u64, f64)>::new());
@@ -742,7 +676,7 @@ fn the_pelvis_root_refuses_a_waist_without_free_acceleration() {
 #[test]
 fn pipelines_sharing_their_constants_and_data_compute_the_same_outputs() {
     let args = SimConfig::offline("stoop-asymmetric-close", Noise::Typical, 2, BodySpec::default());
-    let mut session = Session::new(&args).unwrap();
+    let mut session = Simulation::new(&args).unwrap();
     let model = session.model.clone();
     let config = |root| PipelineConfig {
         root,

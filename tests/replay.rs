@@ -7,32 +7,15 @@ mod common;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::procs::{
-    collect, ergostream, sigterm, spawn_collecting, start_service, subscribed, wait_exit, wait_for, Lines,
-    Prefix, Proc,
-};
+use common::procs::{collect, ergostream, wait_exit, Prefix, Proc};
+use common::scenario::{Client, Scenario};
 use ergostream_proto::LoadFrame;
 
-/// Starts `run` for subject 7 and a loads subscriber; returns them with the
-/// subscriber's output.
-fn service(prefix: &Prefix) -> (Proc, Proc, Lines) {
-    let (run, _log) = start_service(prefix, 7);
-    let (sub, out, err) = spawn_collecting(&mut ergostream(
-        prefix,
-        &["subscribe", "loads", "--subject", "7", "--format", "jsonl"],
-    ));
-    wait_for("the loads subscriber", Duration::from_secs(20), || {
-        subscribed(&err)
-    });
-    (run, sub, out)
-}
-
-fn loads(out: &Lines) -> Vec<LoadFrame> {
-    out.lock()
-        .unwrap()
-        .iter()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+/// `run` for subject 7 and a loads subscriber.
+fn service(prefix: &Prefix) -> (Scenario<'_>, Client) {
+    let mut s = Scenario::run(prefix, &["--subject-id", "7"]);
+    let loads = s.subscribe(&["loads", "--subject", "7", "--format", "jsonl"]);
+    (s, loads)
 }
 
 /// A device that is full: a clear error, no panic.
@@ -60,50 +43,25 @@ fn a_replayed_recording_gives_the_live_loads() {
     let prefix = Prefix::new("replay");
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("s.ergo");
-    let (mut run, mut sub, live_out) = service(&prefix);
-    let mut rec = Proc(
-        ergostream(
-            &prefix,
-            &["record", "--subject", "7", "--out", file.to_str().unwrap()],
-        )
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap(),
-    );
-    let rec_err = collect(rec.0.stderr.take().unwrap());
-    wait_for("the recorder", Duration::from_secs(20), || subscribed(&rec_err));
-    let mut sim = Proc(
-        ergostream(
-            &prefix,
-            &[
-                "simulate",
-                "--first-subject",
-                "7",
-                "--task",
-                "squat-asymmetric-close",
-                "--count",
-                "650",
-                "--speed",
-                "1",
-            ],
-        )
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap(),
-    );
-    assert!(wait_exit(&mut sim, Duration::from_secs(30)).success());
+    let (mut s, loads) = service(&prefix);
+    s.client(&mut ergostream(
+        &prefix,
+        &["record", "--subject", "7", "--out", file.to_str().unwrap()],
+    ));
+    s.wait_ready();
+    s.simulate(&[
+        "--first-subject",
+        "7",
+        "--task",
+        "squat-asymmetric-close",
+        "--count",
+        "650",
+        "--speed",
+        "1",
+    ]);
     std::thread::sleep(Duration::from_millis(300));
-    for p in [&rec, &sub, &run] {
-        sigterm(p);
-    }
-    assert!(
-        wait_exit(&mut rec, Duration::from_secs(10)).success(),
-        "{:?}",
-        rec_err.lock().unwrap()
-    );
-    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
-    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
-    let live = loads(&live_out);
+    s.stop();
+    let live: Vec<LoadFrame> = s[loads].json();
     assert!(live.len() > 350, "{} live outputs", live.len());
 
     let inspect = ergostream(&prefix, &["inspect", file.to_str().unwrap()])
@@ -115,20 +73,12 @@ fn a_replayed_recording_gives_the_live_loads() {
         "{text}"
     );
 
-    let (mut run, mut sub, replay_out) = service(&prefix);
-    let mut replay = Proc(
-        ergostream(&prefix, &["replay", file.to_str().unwrap(), "--speed", "1"])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    assert!(wait_exit(&mut replay, Duration::from_secs(30)).success());
+    let (mut s, loads) = service(&prefix);
+    s.wait_ready();
+    s.feed(&["replay", file.to_str().unwrap(), "--speed", "1"]);
     std::thread::sleep(Duration::from_millis(300));
-    sigterm(&sub);
-    sigterm(&run);
-    assert!(wait_exit(&mut sub, Duration::from_secs(10)).success());
-    assert!(wait_exit(&mut run, Duration::from_secs(10)).success());
-    let replayed = loads(&replay_out);
+    s.stop();
+    let replayed: Vec<LoadFrame> = s[loads].json();
     // A subscriber starved of CPU may lose frames from its 64-frame buffer (it sees
     // the gap); the service's loads for every frame both runs delivered must agree.
     let by_seq: std::collections::HashMap<u64, &LoadFrame> = live.iter().map(|f| (f.sequence, f)).collect();
@@ -169,7 +119,7 @@ fn a_fanned_out_replay_sends_each_subject_its_own_phase() {
         f,
     ];
     assert!(ergostream(&prefix, &sim).status().unwrap().success());
-    let session = ergostream::session::reader::read(&file).unwrap();
+    let session = ergostream::ergo::reader::read(&file).unwrap();
     let settings = IpcSettings::new(None, Some(&prefix.0)).unwrap();
     let node = settings.node("fan-out-test").unwrap();
     let subscribers: Vec<_> = (0..4)

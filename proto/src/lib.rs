@@ -2,6 +2,8 @@
 //! `#[repr(C)]` plain data with stable type names; `README.md` in this crate documents
 //! every field (offset, type, unit, frame) and the service names.
 
+use std::fmt::Debug;
+
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
@@ -80,6 +82,8 @@ pub const N_FRAMES: usize = 49;
 pub const N_JOINT_GROUPS: usize = 14;
 
 /// Quality bits of [`JointFrame::flags`] and [`LoadFrame::flags`].
+pub mod plausible;
+
 pub mod flags {
     /// A segment's sensor was missing: its joint angles were held.
     pub const HELD_SEGMENT: u32 = 1 << 0;
@@ -754,3 +758,53 @@ mod tests {
         assert_eq!(back, f);
     }
 }
+
+/// A message type of a topic: its topic, the subject it speaks for and, for streams,
+/// its frame counter. Implementors are `#[repr(C)]` structs of
+/// integers and floats without padding (proto/README.md gives every offset), so any
+/// byte pattern of their size is a value.
+pub trait Message: Debug + Copy + Default + ZeroCopySend + 'static {
+    const TOPIC: Topic;
+    fn subject(&self) -> u32;
+    /// The frame counter of a stream (`None` for topics whose samples are events).
+    fn sequence(&self) -> Option<u64>;
+}
+
+macro_rules! message {
+    ($t:ty, $topic:expr, seq) => {
+        impl Message for $t {
+            const TOPIC: Topic = $topic;
+            fn subject(&self) -> u32 {
+                self.subject_id
+            }
+            fn sequence(&self) -> Option<u64> {
+                Some(self.sequence)
+            }
+        }
+    };
+    ($t:ty, $topic:expr) => {
+        impl Message for $t {
+            const TOPIC: Topic = $topic;
+            fn subject(&self) -> u32 {
+                self.subject_id
+            }
+            fn sequence(&self) -> Option<u64> {
+                None
+            }
+        }
+    };
+}
+
+message!(ImuFrame, Topic::Imu, seq);
+message!(TruthFrame, Topic::Truth, seq);
+message!(JointFrame, Topic::Joints, seq);
+message!(LoadFrame, Topic::Loads, seq);
+// An alert's sequence is the IMU frame that raised it: not a counter of alerts.
+message!(AlertEvent, Topic::Alerts);
+message!(CumulativeLoad, Topic::Cumulative);
+message!(HandLoad, Topic::HandLoad);
+message!(Control, Topic::Control);
+// Scores come every `score_period_s` and lifts once per lift: their sequence names the
+// IMU frame, not a counter of theirs.
+message!(ScoreFrame, Topic::Scores);
+message!(LiftEvent, Topic::Lifts);

@@ -9,12 +9,13 @@ use clap::Args;
 use super::interchange::RecordingArgs;
 use super::run::{HeadingsArg, RootArg};
 use super::BodyArgs;
+use ergostream::analysis::analyze::{analyze, Filtering};
+use ergostream::analysis::outputs;
+use ergostream::ergo::format;
 use ergostream::pipeline::ergonomics::LiftScore;
-use ergostream::pipeline::recording::FrameScreen;
+use ergostream::pipeline::recording_run::FrameScreen;
 use ergostream::pipeline::{PipelineConfig, Root};
 use ergostream::scores::niosh::WorkDuration;
-use ergostream::session::analyze::{analyze, Filtering};
-use ergostream::session::{format, outputs};
 
 #[derive(Debug, Clone, Args)]
 pub struct AnalyzeArgs {

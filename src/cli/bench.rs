@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
-use ergostream::bench::{run, BenchConfig, BenchRow};
+use ergostream::tools::bench::{run, BenchConfig, BenchRow};
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -113,7 +113,7 @@ pub fn run_command(command: &BenchCommand) -> Result<()> {
             println!(
                 "{:>8} frames later than {} ms: {late} in {} of the stream's seconds; {}{}",
                 "",
-                ergostream::bench::LATE_US / 1000,
+                ergostream::tools::bench::LATE_US / 1000,
                 r.late_seconds.len(),
                 shown.join(", "),
                 if more > 0 {
@@ -133,7 +133,7 @@ pub fn run_command(command: &BenchCommand) -> Result<()> {
          pipe: the pipeline alone per frame on the same session in this process (what `cargo \
          bench --bench pipeline` measures); ratio: service / pipe. Latency: IMU frame sent -> its \
          loads received. Memory: peak resident set.",
-        idle = ergostream::bench::IDLE_S
+        idle = ergostream::tools::bench::IDLE_S
     );
     Ok(())
 }

@@ -26,7 +26,7 @@ pub enum BridgeCommand {
 #[derive(Debug, Clone, Args)]
 pub struct ZenohArgs {
     /// The bridge's configuration (TOML: site, endpoints, topics, local services,
-    /// authentication; see deploy/zenoh-bridge.toml).
+    /// authentication, the peers allowed to publish each subject; see deploy/zenoh/).
     #[arg(long, value_name = "FILE")]
     pub config: PathBuf,
     #[command(flatten)]
@@ -169,11 +169,11 @@ fn run_zenoh(args: &ZenohArgs) -> Result<()> {
     let names = |t: &[ergostream_proto::Topic]| t.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ");
     let summary = zenoh::run(&config, &settings, &STOP, |zid| {
         eprintln!(
-            "ergostream bridge zenoh: site {}, Zenoh id {zid}, exporting [{}], importing [{}]{} (Ctrl-C to stop)",
+            "ergostream bridge zenoh: site {}, Zenoh id {zid}, exporting [{}], importing [{}], {} (Ctrl-C to stop)",
             config.site,
             names(&config.export),
             names(&config.import),
-            if config.authenticated { ", peers authenticated" } else { ", loopback only" },
+            config.exposure(),
         );
     })?;
     println!("{}", serde_json::to_string(&summary)?);

@@ -1,14 +1,16 @@
 //! `ergostream dashboard`: the live view in the browser, a process of its own.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use super::{BodyArgs, IpcArgs};
-use ergostream::dashboard::{serve, DashboardConfig, Subjects, DEFAULT_LISTEN};
+use ergostream::dashboard::{
+    check_token, serve, ConnectionLimits, DashboardConfig, Subjects, DEFAULT_LISTEN, DEFAULT_MAX_CONNECTIONS,
+};
 use ergostream::service::ServiceConfig;
 
 #[derive(Debug, Clone, Args)]
@@ -27,12 +29,18 @@ pub struct DashboardArgs {
     #[arg(long, value_name = "NAME")]
     pub gateway: Option<String>,
     /// Token every request must carry (`Authorization: Bearer`, or open the page once
-    /// with `?token=`). Other users of the host see command lines: prefer --token-file.
+    /// with `?token=`): 16 characters at least, of A-Z a-z 0-9 . _ ~ + / = -. Other
+    /// users of the host see command lines: prefer --token-file.
     #[arg(long, conflicts_with = "token_file")]
     pub token: Option<String>,
-    /// File holding the token (first line).
+    /// File holding the token (first line); readable by its owner only.
     #[arg(long, value_name = "FILE")]
     pub token_file: Option<PathBuf>,
+    /// Connections held at most (each an open file); a quarter are kept for clients
+    /// that passed the token check. Beyond, the oldest connection that sent no such
+    /// request is closed, or the new one refused.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_CONNECTIONS)]
+    pub max_connections: usize,
     /// Let the pages ask the service to calibrate again and set the hand load.
     #[arg(long)]
     pub allow_control: bool,
@@ -64,11 +72,11 @@ pub fn config(args: &DashboardArgs) -> Result<DashboardConfig> {
         Vec::new()
     };
     let token = match (&args.token, &args.token_file) {
-        (Some(t), _) => Some(t.clone()),
-        (None, Some(f)) => {
-            let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-            Some(text.lines().next().unwrap_or("").trim().to_string())
+        (Some(t), _) => {
+            check_token(t).context("--token")?;
+            Some(t.clone())
         }
+        (None, Some(f)) => Some(token_from(f)?),
         (None, None) => None,
     };
     let mut config = DashboardConfig::new(
@@ -84,8 +92,44 @@ pub fn config(args: &DashboardArgs) -> Result<DashboardConfig> {
     config.allow_control = args.allow_control;
     config.subject_hz = args.subject_rate;
     config.overview_hz = args.overview_rate;
+    config.connections = ConnectionLimits::new(args.max_connections);
     config.validate()?;
     Ok(config)
+}
+
+/// The token on the first line of `file`; warns if other users may read the file.
+fn token_from(file: &Path) -> Result<String> {
+    let text = std::fs::read_to_string(file)
+        .with_context(|| format!("reading the token file {}", file.display()))?;
+    let token = text.lines().next().unwrap_or("").trim();
+    if token.is_empty() {
+        if text.trim().is_empty() {
+            bail!(
+                "the token file {} is empty: write the token on its first line",
+                file.display()
+            );
+        }
+        bail!(
+            "the token file {} has an empty first line: the token must be on it",
+            file.display()
+        );
+    }
+    check_token(token).with_context(|| format!("the token file {}", file.display()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(meta) = std::fs::metadata(file) {
+            let mode = meta.permissions().mode() & 0o777;
+            if mode & 0o044 != 0 {
+                eprintln!(
+                    "warning: the token file {} can be read by other users (mode {mode:03o}): \
+                     chmod 600 it",
+                    file.display()
+                );
+            }
+        }
+    }
+    Ok(token.to_string())
 }
 
 pub fn run(args: &DashboardArgs) -> Result<()> {

@@ -18,9 +18,9 @@ use iceoryx2::prelude::CallbackProgression;
 
 use super::run::{print_reports, termination};
 use super::{BodyArgs, IpcArgs};
-use ergostream::describe::{describe_alert_from, describe_loads_from};
 use ergostream::ingest::{run_stream, StreamEvent};
 use ergostream::ipc::{IpcSettings, StreamSubscriber};
+use ergostream::service::describe::{describe_alert_from, describe_loads_from};
 use ergostream::service::{supervise, ServiceConfig};
 
 #[derive(Debug, Clone, Args)]

@@ -6,7 +6,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use super::BodyArgs;
-use ergostream::{batch, files};
+use ergostream::analysis::joint_states;
+use ergostream::support::files;
 
 #[derive(Debug, Clone, Args)]
 pub struct DynamicsArgs {
@@ -27,7 +28,7 @@ pub struct DynamicsArgs {
 }
 
 pub fn run(args: &DynamicsArgs) -> Result<()> {
-    batch::check_default_load(args.load_kg).context("--load-kg")?;
+    joint_states::check_default_load(args.load_kg).context("--load-kg")?;
     let mut inputs = vec![args.input.as_path()];
     inputs.extend(args.body.model.as_deref());
     files::check_outputs(&inputs, &[&args.output], args.force)?;
@@ -35,7 +36,7 @@ pub fn run(args: &DynamicsArgs) -> Result<()> {
     let file = args.input.display().to_string();
     let input = std::fs::File::open(&args.input).with_context(|| format!("opening {file}"))?;
     let mut output = files::Output::create(&args.output)?;
-    let report = batch::run(&model, input, &mut output, args.load_kg, &file)?;
+    let report = joint_states::run(&model, input, &mut output, args.load_kg, &file)?;
     output.commit()?;
     for e in &report.skipped {
         if e.column.is_empty() {

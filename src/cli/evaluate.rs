@@ -6,11 +6,11 @@ use clap::Args;
 use super::run::{HeadingsArg, RootArg};
 use super::simulate::{parse_layout, HeadingArgs, NoiseArg};
 use super::BodyArgs;
-use ergostream::evaluate::{evaluate, EvaluateConfig, Report};
 use ergostream::model::layout::SensorLayout;
 use ergostream::pipeline::heading::DEFAULT_HEADING_MODE;
 use ergostream::pipeline::{filter_choice, DEFAULT_FILTER, DEFAULT_ROOT, FILTERS};
 use ergostream::sim::suit::Noise;
+use ergostream::tools::evaluate::{evaluate, EvaluateConfig, Report};
 
 #[derive(Debug, Clone, Args)]
 pub struct EvaluateArgs {

@@ -6,8 +6,8 @@ use anyhow::Result;
 use clap::Args;
 
 use super::BodyArgs;
-use ergostream::session::format;
-use ergostream::session::inspect::{summarize, LISTED};
+use ergostream::ergo::format;
+use ergostream::ergo::inspect::{summarize, LISTED};
 
 #[derive(Debug, Clone, Args)]
 pub struct InspectArgs {
@@ -89,7 +89,7 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         println!(
             "    alert {:8.2} s  {}",
             rel(if a.phase == 1 { a.start_ns } else { a.end_ns }),
-            ergostream::describe::describe_alert(a)
+            ergostream::service::describe::describe_alert(a)
         );
     }
     if s.alerts > LISTED as u64 {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use ergostream::session::interchange::{
+use ergostream::interchange::{
     as_session, export, import, ExportConfig, Format, ImportConfig, ImportReport, SessionInput, World,
 };
 

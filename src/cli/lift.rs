@@ -8,10 +8,10 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::BodyArgs;
-use ergostream::batch::StateWriter;
+use ergostream::analysis::joint_states::StateWriter;
 use ergostream::dynamics::{forward_kinematics, rnea, Data, Pose, State};
-use ergostream::files;
 use ergostream::sim::tasks;
+use ergostream::support::files;
 
 #[derive(Debug, Clone, Args)]
 pub struct LiftArgs {

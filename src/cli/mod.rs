@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use ergostream::model::spec::{BodySpec, SubjectSpec};
+use ergostream::model::spec::{AnthropometrySpec, BodySpec};
 use ergostream::model::{Model, Sex};
 
 #[derive(Debug, Parser)]
@@ -101,7 +101,7 @@ impl Cli {
     /// demo's console prints each alert itself).
     pub fn quiet_log_targets(&self) -> Vec<String> {
         match self.command {
-            Command::Demo(_) => vec![format!("{}=off", ergostream::describe::ALERT_LOG_TARGET)],
+            Command::Demo(_) => vec![format!("{}=off", ergostream::service::describe::ALERT_LOG_TARGET)],
             _ => Vec::new(),
         }
     }
@@ -168,7 +168,7 @@ impl BodyArgs {
             (Some(s), ..) if s != "paper" => {
                 bail!("unknown subject `{s}` (known: paper; or give --height, --mass and --sex)")
             }
-            (_, Some(stature_m), Some(mass_kg), Some(sex)) => Some(SubjectSpec::Anthropometrics {
+            (_, Some(stature_m), Some(mass_kg), Some(sex)) => Some(AnthropometrySpec::Anthropometrics {
                 stature_m,
                 mass_kg,
                 sex: match sex {
@@ -176,7 +176,7 @@ impl BodyArgs {
                     SexArg::F => Sex::Female,
                 },
             }),
-            (Some(_), ..) => Some(SubjectSpec::Paper),
+            (Some(_), ..) => Some(AnthropometrySpec::Paper),
             _ => None,
         };
         let mut lengths = Vec::new();

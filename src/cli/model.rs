@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 use clap::{Subcommand, ValueEnum};
 
 use super::BodyArgs;
-use ergostream::files;
 use ergostream::model::{inertia, urdf, Model};
+use ergostream::support::files;
 
 #[derive(Debug, Subcommand)]
 pub enum ModelCommand {

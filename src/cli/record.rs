@@ -6,8 +6,8 @@ use anyhow::Result;
 use clap::Args;
 
 use super::IpcArgs;
+use ergostream::ergo::record::{RecordConfig, Recorder};
 use ergostream::ingest::StreamEnd;
-use ergostream::session::record::{RecordConfig, Recorder};
 
 #[derive(Debug, Clone, Args)]
 pub struct RecordArgs {

@@ -9,7 +9,7 @@ use clap::Args;
 
 use super::interchange::RecordingArgs;
 use super::IpcArgs;
-use ergostream::session::replay::{Replay, ReplayConfig, MAX_PACED_GAP_S};
+use ergostream::ergo::replay::{Replay, ReplayConfig, MAX_PACED_GAP_S};
 
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
@@ -80,7 +80,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     );
     let terminal = std::io::stdout().is_terminal();
     let mut last_shown = Instant::now();
-    let cpu_before = ergostream::clock::process_cpu_s();
+    let cpu_before = ergostream::support::clock::process_cpu_s();
     let report = replay.run(None, |done| {
         if terminal && last_shown.elapsed() > Duration::from_millis(250) {
             last_shown = Instant::now();
@@ -97,7 +97,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     if terminal {
         println!();
     }
-    let cpu_s = ergostream::clock::process_cpu_s() - cpu_before;
+    let cpu_s = ergostream::support::clock::process_cpu_s() - cpu_before;
     eprintln!(
         "replayed {} frames ({:.2} µs of CPU per subject-frame){}",
         report.frames,

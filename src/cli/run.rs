@@ -10,6 +10,7 @@ use clap::{Args, ValueEnum};
 use super::{BodyArgs, IpcArgs};
 use ergostream::pipeline::heading::HeadingMode;
 use ergostream::pipeline::Root;
+use ergostream::pipeline::recording_run::Reason;
 use ergostream::service::config::LayoutValue;
 use ergostream::service::{supervise, ServiceConfig, SubjectReport};
 
@@ -79,6 +80,10 @@ pub struct RunArgs {
     /// Worker threads serving a gateway's subjects (default: one per core).
     #[arg(long, value_name = "N")]
     pub workers: Option<usize>,
+    /// Serve subjects another running service already serves (their loads and alerts
+    /// then come out twice); without it such a start is refused.
+    #[arg(long)]
+    pub allow_second_service: bool,
     #[command(flatten)]
     pub ipc: IpcArgs,
     #[command(flatten)]
@@ -109,6 +114,7 @@ fn resolve(args: &RunArgs) -> Result<ServiceConfig> {
     if args.workers.is_some() {
         config.workers = args.workers;
     }
+    config.allow_second_service |= args.allow_second_service;
     if let Some(l) = &args.layout {
         config.layout = Some(LayoutValue::Name(l.clone()));
         config.subject.values_mut().for_each(|s| s.layout = None);
@@ -141,13 +147,25 @@ pub fn run(args: &RunArgs) -> Result<()> {
     print_reports(&reports, &mut std::io::stderr())
 }
 
-/// Per-subject counts at exit.
+/// Per-subject counts at exit: every frame that was not turned into outputs is in one
+/// of them, by reason.
 pub fn print_reports(reports: &[SubjectReport], out: &mut impl std::io::Write) -> Result<()> {
     for r in reports {
+        let reasons: Vec<String> = Reason::ALL
+            .iter()
+            .zip(r.rejected_by)
+            .filter(|(_, n)| *n > 0)
+            .map(|(reason, n)| format!("{n} {}", reason.name()))
+            .collect();
+        let reasons = if reasons.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", reasons.join(", "))
+        };
         writeln!(
             out,
-            "subject {}: {} frames received, {} skipped, {} outputs, {} calibrations, {} alert events, {} lifts scored",
-            r.subject, r.received, r.rejected, r.outputs, r.calibrations, r.alerts, r.lifts
+            "subject {}: {} frames received, {} skipped{reasons}, {} lost in {} sequence gaps, {} outputs, {} calibrations, {} alert events, {} lifts scored, {} hand loads refused",
+            r.subject, r.received, r.rejected, r.lost, r.gaps, r.outputs, r.calibrations, r.alerts, r.lifts, r.hand_loads_refused
         )?;
         writeln!(
             out,

@@ -6,8 +6,8 @@ use clap::{Args, Subcommand};
 use ergostream_proto::{Control, HandLoad, Topic};
 
 use super::IpcArgs;
-use ergostream::clock::monotonic_ns;
 use ergostream::ipc::{sleep_until, GatewayPublisher, StreamPublisher};
+use ergostream::support::clock::monotonic_ns;
 use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 
 #[derive(Debug, Clone, Args)]
@@ -84,10 +84,7 @@ pub fn run(args: &SendArgs) -> Result<()> {
             },
         )?,
         Message::HandLoad { kg } => {
-            anyhow::ensure!(
-                kg.is_finite() && kg >= 0.0,
-                "hand load {kg} kg: must be a non-negative mass"
-            );
+            ergostream_proto::plausible::check_hand_load(kg)?;
             publish(
                 &node,
                 Topic::HandLoad,

@@ -8,8 +8,8 @@ use clap::{Args, ValueEnum};
 
 use super::{BodyArgs, IpcArgs};
 use ergostream::model::layout::SensorLayout;
+use ergostream::sim::publish::{publish, write_session, Pacing, SimConfig, Simulation};
 use ergostream::sim::suit::{HeadingErrors, Noise};
-use ergostream::simulate::{publish, write_session, Pacing, Session, SimConfig};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum NoiseArg {
@@ -163,7 +163,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         );
         return Ok(());
     }
-    let mut session = Session::new(&config)?;
+    let mut session = Simulation::new(&config)?;
     let settings = args.ipc.settings()?;
     let node = settings.node(&format!("ergostream-simulate-{}", std::process::id()))?;
     let movement = &session.movement;

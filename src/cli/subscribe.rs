@@ -11,9 +11,9 @@ use ergostream_proto::{
 use iceoryx2::prelude::CallbackProgression;
 
 use super::IpcArgs;
-use ergostream::clock::monotonic_ns;
 use ergostream::ingest::{run_gateway_stream, run_stream, FrameCheck, StreamEnd, StreamEvent};
 use ergostream::ipc::{GatewaySubscriber, IpcError, StreamSubscriber};
+use ergostream::support::clock::monotonic_ns;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum Format {
@@ -169,7 +169,7 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
             out,
             "{:>8} {}  flags {:#04x}",
             f.sequence,
-            ergostream::describe::describe_loads(f),
+            ergostream::service::describe::describe_loads(f),
             f.flags
         ),
     }
@@ -178,7 +178,7 @@ fn print_loads(out: &mut impl Write, f: &LoadFrame, format: Format) -> std::io::
 fn print_alert(out: &mut impl Write, f: &AlertEvent, format: Format) -> std::io::Result<()> {
     match format {
         Format::Jsonl => jsonl(out, f),
-        Format::Table => writeln!(out, "{}", ergostream::describe::describe_alert(f)),
+        Format::Table => writeln!(out, "{}", ergostream::service::describe::describe_alert(f)),
     }
 }
 
@@ -206,7 +206,7 @@ fn print_scores(out: &mut impl Write, f: &ScoreFrame, format: Format) -> std::io
             out,
             "{:>8} {}",
             f.sequence,
-            ergostream::describe::describe_scores(f)
+            ergostream::service::describe::describe_scores(f)
         ),
     }
 }
@@ -214,7 +214,7 @@ fn print_scores(out: &mut impl Write, f: &ScoreFrame, format: Format) -> std::io
 fn print_lift(out: &mut impl Write, f: &LiftEvent, format: Format) -> std::io::Result<()> {
     match format {
         Format::Jsonl => jsonl(out, f),
-        Format::Table => writeln!(out, "{}", ergostream::describe::describe_lift(f)),
+        Format::Table => writeln!(out, "{}", ergostream::service::describe::describe_lift(f)),
     }
 }
 

@@ -8,8 +8,11 @@
 //! second, with the stick figure from [`crate::dynamics::forward_kinematics`]; one
 //! bounded queue per browser that drops, and counts, what a slow browser cannot take)
 //! → [`server`] (axum: pages from `web/`, the WebSocket, control requests; token,
-//! host and origin checks, content-security policy).
+//! host and origin checks, content-security policy), over [`connections`] (the
+//! connection cap, room kept for clients that passed the checks, deadlines for idle
+//! and half-sent requests).
 
+pub mod connections;
 pub mod push;
 pub mod reader;
 pub mod server;
@@ -23,6 +26,8 @@ use std::time::Duration;
 use crate::ipc::{IpcError, IpcSettings};
 use crate::model::Model;
 use crate::pipeline::monitor::Limits;
+
+pub use connections::{ConnectionLimits, DEFAULT_MAX_CONNECTIONS};
 
 /// Most subjects one dashboard shows.
 pub const MAX_SUBJECTS: usize = 1024;
@@ -57,6 +62,8 @@ pub struct DashboardConfig {
     pub client_queue: usize,
     /// How often the topics are read.
     pub poll: Duration,
+    /// Connections held at most, and the deadlines of idle and half-sent requests.
+    pub connections: ConnectionLimits,
 }
 
 impl DashboardConfig {
@@ -70,18 +77,19 @@ impl DashboardConfig {
             subject_hz: 25.0,
             client_queue: 16,
             poll: Duration::from_millis(20),
+            connections: ConnectionLimits::default(),
         }
     }
 
     pub fn validate(&self) -> Result<(), DashboardError> {
-        if !self.listen.ip().is_loopback() && self.token.as_deref().is_none_or(str::is_empty) {
-            return Err(DashboardError::TokenRequired(self.listen));
-        }
-        if let Some(t) = &self.token {
-            if t.len() < MIN_TOKEN || !t.bytes().all(|b| b.is_ascii_graphic()) {
-                return Err(DashboardError::BadToken);
+        match &self.token {
+            Some(t) => check_token(t)?,
+            None if !self.listen.ip().is_loopback() => {
+                return Err(DashboardError::TokenRequired(self.listen))
             }
+            None => {}
         }
+        self.connections.validate()?;
         let rate = |hz: f64| hz.is_finite() && (0.5..=100.0).contains(&hz);
         if !rate(self.overview_hz) || !rate(self.subject_hz) {
             return Err(DashboardError::Rate);
@@ -98,6 +106,30 @@ impl DashboardConfig {
 
 /// Shortest token accepted, characters.
 pub const MIN_TOKEN: usize = 16;
+/// The characters a token may hold: those of a bearer token (RFC 6750's b64token),
+/// which a cookie value, an `Authorization: Bearer` header and a URL's query carry
+/// unchanged.
+pub const TOKEN_CHARACTERS: &str = "A-Z a-z 0-9 . _ ~ + / = -";
+
+/// Whether `b` may be part of a token (see [`TOKEN_CHARACTERS`]).
+pub fn token_byte(b: u8) -> bool {
+    b.is_ascii_alphanumeric() || b"._~+/=-".contains(&b)
+}
+
+/// Refuses an empty token, a short one, or one with a character outside
+/// [`TOKEN_CHARACTERS`] (which a cookie would not carry: `;`, `,`, spaces, quotes).
+pub fn check_token(token: &str) -> Result<(), DashboardError> {
+    if token.is_empty() {
+        return Err(DashboardError::EmptyToken);
+    }
+    if let Some(c) = token.chars().find(|&c| !c.is_ascii() || !token_byte(c as u8)) {
+        return Err(DashboardError::TokenCharacter(c));
+    }
+    if token.len() < MIN_TOKEN {
+        return Err(DashboardError::TokenTooShort(token.len()));
+    }
+    Ok(())
+}
 
 /// Why the dashboard did not start or stopped.
 #[derive(Debug, thiserror::Error)]
@@ -106,8 +138,28 @@ pub enum DashboardError {
         "{0} is not a loopback address: anyone who can reach it could watch, so a token is required (--token or --token-file)"
     )]
     TokenRequired(SocketAddr),
-    #[error("the token must be at least {MIN_TOKEN} printable ASCII characters without spaces")]
-    BadToken,
+    #[error("the token is empty")]
+    EmptyToken,
+    #[error(
+        "the token contains {0:?}: a token is made of {TOKEN_CHARACTERS} only (what a cookie, an \
+         `Authorization: Bearer` header and a URL carry unchanged)"
+    )]
+    TokenCharacter(char),
+    #[error("the token has {0} characters: at least {MIN_TOKEN} are needed")]
+    TokenTooShort(usize),
+    #[error(
+        "--max-connections {0}: from {min} to {max}",
+        min = connections::MIN_CONNECTIONS,
+        max = connections::MAX_CONNECTIONS
+    )]
+    MaxConnections(usize),
+    #[error("connection limits: {0}")]
+    ConnectionLimits(&'static str),
+    #[error(
+        "--max-connections {max} needs {need} open files, but this process may open only {limit} \
+         (its hard RLIMIT_NOFILE): lower --max-connections or raise the limit (ulimit -Hn)"
+    )]
+    OpenFiles { max: usize, need: usize, limit: usize },
     #[error("update rates must be 0.5 to 100 Hz")]
     Rate,
     #[error("{0} subjects: at most {MAX_SUBJECTS}")]
@@ -195,6 +247,13 @@ pub async fn serve_on(
         }
         Err(_) => return Err(DashboardError::ReaderGone),
     }
+    // The topics are open: the files they hold are counted.
+    if let Err(e) = connections::make_room_for(config.connections.max) {
+        stop.store(true, Ordering::Relaxed);
+        let _ = tokio::task::spawn_blocking(move || reader.join()).await;
+        return Err(e);
+    }
+    let registry = connections::Registry::new(config.connections);
     let clients = Arc::new(push::Clients::default());
     let pusher = tokio::spawn(push::run(
         push::Pusher::new(&config, model.clone()),
@@ -203,9 +262,14 @@ pub async fn serve_on(
         stop.clone(),
     ));
     let (closing_tx, closing) = tokio::sync::watch::channel(false);
-    let shutdown = async move {
-        shutdown.await;
-        let _ = closing_tx.send(true);
+    let trimmer = tokio::spawn(connections::hand_back_memory(registry.clone(), closing.clone()));
+    let shutdown = {
+        let registry = registry.clone();
+        async move {
+            shutdown.await;
+            let _ = closing_tx.send(true);
+            registry.close();
+        }
     };
     let app = server::router(server::AppState {
         config: Arc::new(config),
@@ -216,12 +280,27 @@ pub async fn serve_on(
         closing,
     });
     on_listening(addr);
-    let served = axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown)
-        .await
-        .map_err(DashboardError::Serve);
+    let listener = connections::Limited::new(listener, registry.clone());
+    let served = axum::serve(
+        listener,
+        app.into_make_service_with_connect_info::<connections::ConnHandle>(),
+    )
+    .with_graceful_shutdown(shutdown)
+    .await
+    .map_err(DashboardError::Serve);
     stop.store(true, Ordering::Relaxed);
+    let counts = registry.counts();
+    if counts.made_room + counts.refused > 0 {
+        tracing::info!(
+            closed_to_make_room = counts.made_room,
+            refused = counts.refused,
+            "dashboard connections over its stay"
+        );
+    }
+    let _ = trimmer.await;
     let _ = pusher.await;
     let _ = tokio::task::spawn_blocking(move || reader.join()).await;
     served
 }
+
+crate::ipc::ipc_error_from!(DashboardError);

@@ -14,10 +14,10 @@ use tokio::sync::mpsc;
 
 use super::state::{judged, severity, AlertRow, Hub, SourceState, SubjectState};
 use super::DashboardConfig;
-use crate::clock::monotonic_ns;
 use crate::dynamics::{forward_kinematics, Data, Pose};
 use crate::model::Model;
 use crate::pipeline::monitor::{Levels, Quantity};
+use crate::support::clock::monotonic_ns;
 
 /// What a browser watches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -18,11 +18,11 @@ use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 
 use super::state::Hub;
 use super::Subjects;
-use crate::clock::monotonic_ns;
 use crate::ipc::{
     GatewayPublisher, GatewaySubscriber, IpcError, IpcSettings, PolledSubscriber, StreamPublisher,
 };
 use crate::pipeline::monitor::Limits;
+use crate::support::clock::monotonic_ns;
 
 /// A request from a page to the service.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,11 +100,14 @@ impl Controls {
                         if self.gateway_calibrate.is_none() {
                             self.gateway_calibrate = Some(GatewayPublisher::new(node, Topic::Control, g)?);
                         }
-                        self.gateway_calibrate.as_ref().map_or(Ok(()), |p| p.send(&[m]))
+                        self.gateway_calibrate
+                            .as_ref()
+                            .map_or(Ok(()), |p| Ok(p.send(&[m])?))
                     }
                     None => stream_publisher(&mut self.calibrate, node, Topic::Control, subject)?
                         .send(&m)
-                        .map(|_| ()),
+                        .map(|_| ())
+                        .map_err(IpcError::from),
                 }
             }
             (ControlRequest::HandLoad { subject, kg }, g) => {
@@ -119,11 +122,14 @@ impl Controls {
                         if self.gateway_hand_load.is_none() {
                             self.gateway_hand_load = Some(GatewayPublisher::new(node, Topic::HandLoad, g)?);
                         }
-                        self.gateway_hand_load.as_ref().map_or(Ok(()), |p| p.send(&[m]))
+                        self.gateway_hand_load
+                            .as_ref()
+                            .map_or(Ok(()), |p| Ok(p.send(&[m])?))
                     }
                     None => stream_publisher(&mut self.hand_load, node, Topic::HandLoad, subject)?
                         .send(&m)
-                        .map(|_| ()),
+                        .map(|_| ())
+                        .map_err(IpcError::from),
                 }
             }
         }
@@ -257,6 +263,7 @@ pub fn run(
     let opened = setup
         .settings
         .node(&format!("ergostream-dashboard-{}", std::process::id()))
+        .map_err(IpcError::from)
         .and_then(|node| open(&node, &setup.subjects).map(|s| (node, s)));
     let (node, streams) = match opened {
         Ok(v) => {
@@ -280,7 +287,7 @@ pub fn run(
             match publishers.send(&node, gateway.as_deref(), r) {
                 Ok(()) => tracing::info!(?r, "control request published"),
                 Err(e) => {
-                    tracing::warn!(?r, error = %crate::describe::error_chain(&e), "control request not published")
+                    tracing::warn!(?r, error = %crate::support::text::error_chain(&e), "control request not published")
                 }
             }
         }

@@ -2,6 +2,9 @@
 //! the token (when set), the `Host` a loopback dashboard answers to (a page of another
 //! site rebound to 127.0.0.1 is refused), the `Origin` of WebSockets and control
 //! requests, and the security headers of every response (no CORS headers at all).
+//! The checks run as soon as a request's head is in, before any body is read; the
+//! first request of a connection that passes them admits the connection (see
+//! [`super::connections`]), a refused one closes it.
 //!
 //! Routes: `GET /` overview page, `GET /subject/{id}` a subject's page, `GET
 //! /assets/*` their scripts and style, `GET /api/subjects` the overview as JSON, `GET
@@ -9,12 +12,13 @@
 //! `POST /api/subjects/{id}/calibrate` and `POST /api/subjects/{id}/hand_load` with
 //! `{"kg": x}` (only with `--allow-control`). Anything else: 404 with a JSON error.
 
+use std::borrow::Cow;
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 
 use axum::body::Body;
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
-use axum::extract::{Path, Request, State};
+use axum::extract::{ConnectInfo, Path, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -23,6 +27,7 @@ use axum::{Json, Router};
 use serde::Deserialize;
 use tokio::sync::mpsc;
 
+use super::connections::ConnHandle;
 use super::push::{tile, Clients, View};
 use super::reader::ControlRequest;
 use super::state::Hub;
@@ -33,8 +38,8 @@ use crate::model::Model;
 pub const TOKEN_COOKIE: &str = "ergostream_token";
 /// Largest message a page may send over the WebSocket, bytes.
 pub const MAX_WS_MESSAGE: usize = 4096;
-/// Heaviest hand load a page may set, kg.
-pub const MAX_HAND_LOAD_KG: f64 = 100.0;
+/// Heaviest hand load a page may set, kg: the plausibility bound of every entry.
+pub use ergostream_proto::plausible::MAX_HAND_LOAD_KG;
 
 /// Scripts, styles and connections from this origin only; nothing inline, no frames.
 pub const CSP: &str = "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; \
@@ -111,26 +116,61 @@ fn same(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
+/// The credentials of an `Authorization` header of the `Bearer` scheme, whose name is
+/// case-insensitive (RFC 9110 11.1).
+fn bearer(value: &str) -> Option<&str> {
+    let value = value.trim_start();
+    let at = value.find([' ', '\t'])?;
+    let (scheme, credentials) = value.split_at(at);
+    scheme.eq_ignore_ascii_case("bearer").then(|| credentials.trim())
+}
+
+/// `%XX` escapes decoded (a `+` stays a `+`: a token may hold one); None if malformed.
+fn percent_decoded(s: &str) -> Option<Cow<'_, [u8]>> {
+    if !s.contains('%') {
+        return Some(Cow::Borrowed(s.as_bytes()));
+    }
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = b.get(i + 1..i + 3)?;
+            let hex = std::str::from_utf8(hex).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    Some(Cow::Owned(out))
+}
+
 /// The token a request carries: `Authorization: Bearer`, the cookie, or `?token=`.
-fn tokens(req: &Request) -> impl Iterator<Item = &str> {
+fn tokens(req: &Request) -> impl Iterator<Item = Cow<'_, [u8]>> {
     let headers = req.headers();
     let bearer = headers
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
+        .get_all(header::AUTHORIZATION)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .filter_map(bearer)
+        .map(|t| Cow::Borrowed(t.as_bytes()));
     let cookies = headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
-        .filter_map(|c| c.trim().strip_prefix(TOKEN_COOKIE)?.strip_prefix('='));
+        .filter_map(|c| c.trim().strip_prefix(TOKEN_COOKIE)?.strip_prefix('='))
+        .map(|t| Cow::Borrowed(t.as_bytes()));
     let query = req
         .uri()
         .query()
         .into_iter()
         .flat_map(|q| q.split('&'))
-        .filter_map(|p| p.strip_prefix("token="));
-    bearer.into_iter().chain(cookies).chain(query)
+        .filter_map(|p| p.strip_prefix("token="))
+        .filter_map(percent_decoded);
+    bearer.chain(cookies).chain(query)
 }
 
 /// The host part of a `Host` header (`[::1]:8080` → `[::1]`).
@@ -169,7 +209,54 @@ fn secure(mut r: Response) -> Response {
     r
 }
 
+/// A refusal by the checks: the connection closes after it (a connection that has
+/// not passed them stays waiting, and is closed after its deadline anyway).
+fn refused(mut r: Response) -> Response {
+    r.headers_mut()
+        .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    secure(r)
+}
+
 async fn guard(State(st): State<AppState>, req: Request, next: Next) -> Response {
+    if let Some(r) = check(&st, &req) {
+        return refused(r);
+    }
+    // Passed: the connection is admitted (kept when room is made) while the request
+    // runs and after; a WebSocket it turns into has no deadline.
+    let mut busy = match req.extensions().get::<ConnectInfo<ConnHandle>>() {
+        Some(ConnectInfo(conn)) => match conn.admit() {
+            Some(b) => Some(b),
+            None => {
+                return refused(error(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "this connection was closed to make room: connect again",
+                ))
+            }
+        },
+        None => None,
+    };
+    // A page opened with `?token=`: its scripts and WebSocket carry the cookie.
+    let set_cookie = st.config.token.is_some() && req.uri().query().is_some_and(|q| q.contains("token="));
+    let mut r = next.run(req).await;
+    if let Some(b) = busy.as_mut() {
+        if r.status() == StatusCode::SWITCHING_PROTOCOLS {
+            b.upgraded();
+        }
+    }
+    drop(busy);
+    if let (true, Some(token)) = (set_cookie, &st.config.token) {
+        // The token's characters (super::TOKEN_CHARACTERS) are those of a cookie value.
+        if let Ok(v) = HeaderValue::from_str(&format!(
+            "{TOKEN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict"
+        )) {
+            r.headers_mut().insert(header::SET_COOKIE, v);
+        }
+    }
+    secure(r)
+}
+
+/// The host and token checks; the refusal if one fails.
+fn check(st: &AppState, req: &Request) -> Option<Response> {
     let loopback = st.config.listen.ip().is_loopback();
     if loopback {
         let host = req
@@ -180,33 +267,25 @@ async fn guard(State(st): State<AppState>, req: Request, next: Next) -> Response
         let local = matches!(host, Some("localhost" | "127.0.0.1" | "[::1]"))
             || host.is_some_and(|h| h.parse::<std::net::Ipv4Addr>().is_ok_and(|ip| ip.is_loopback()));
         if !local {
-            return secure(error(
+            return Some(error(
                 StatusCode::MISDIRECTED_REQUEST,
                 "a loopback dashboard answers only to localhost, 127.0.0.1 or [::1]",
             ));
         }
     }
-    let mut set_cookie = false;
     if let Some(token) = &st.config.token {
-        let ok = tokens(&req).any(|t| same(t.as_bytes(), token.as_bytes()));
+        let ok = tokens(req).any(|t| same(&t, token.as_bytes()));
         if !ok {
-            let mut r = error(StatusCode::UNAUTHORIZED, "a token is required");
+            let mut r = error(
+                StatusCode::UNAUTHORIZED,
+                "a valid token is required (Authorization: Bearer, or open the page once with ?token=)",
+            );
             r.headers_mut()
                 .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
-            return secure(r);
-        }
-        // A page opened with `?token=`: its scripts and WebSocket carry the cookie.
-        set_cookie = req.uri().query().is_some_and(|q| q.contains("token="));
-    }
-    let mut r = next.run(req).await;
-    if let (true, Some(token)) = (set_cookie, &st.config.token) {
-        if let Ok(v) = HeaderValue::from_str(&format!(
-            "{TOKEN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict"
-        )) {
-            r.headers_mut().insert(header::SET_COOKIE, v);
+            return Some(r);
         }
     }
-    secure(r)
+    None
 }
 
 async fn subject_page(State(st): State<AppState>, Path(id): Path<String>) -> Response {
@@ -217,7 +296,7 @@ async fn subject_page(State(st): State<AppState>, Path(id): Path<String>) -> Res
 }
 
 async fn subjects(State(st): State<AppState>) -> Response {
-    let now = crate::clock::monotonic_ns();
+    let now = crate::support::clock::monotonic_ns();
     let hub = st.hub.lock().unwrap_or_else(|e| e.into_inner());
     let tiles: Vec<_> = hub.subjects.iter().map(|s| tile(s, now)).collect();
     Json(serde_json::json!({ "control": st.config.allow_control, "tiles": tiles })).into_response()
@@ -293,7 +372,7 @@ async fn hand_load(
         return error(StatusCode::PAYLOAD_TOO_LARGE, "body too large");
     };
     match serde_json::from_slice::<HandLoadBody>(&bytes) {
-        Ok(b) if b.kg.is_finite() && (0.0..=MAX_HAND_LOAD_KG).contains(&b.kg) => {
+        Ok(b) if ergostream_proto::plausible::check_hand_load(b.kg).is_ok() => {
             send_control(&st, ControlRequest::HandLoad { subject, kg: b.kg })
         }
         Ok(_) => error(
@@ -428,4 +507,27 @@ async fn session(st: AppState, mut socket: WebSocket) {
     }
     st.clients.remove(id);
     let _ = socket.send(Message::Close(None)).await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bearer_scheme_is_case_insensitive() {
+        for v in ["Bearer abc", "bearer abc", "BEARER  abc ", "\tbEaReR\tabc"] {
+            assert_eq!(bearer(v), Some("abc"), "{v:?}");
+        }
+        for v in ["Basic abc", "Bearerabc", "Bearer", ""] {
+            assert_eq!(bearer(v), None, "{v:?}");
+        }
+    }
+
+    #[test]
+    fn query_tokens_are_percent_decoded_and_plus_stays() {
+        assert_eq!(percent_decoded("a+b/c=").as_deref(), Some(&b"a+b/c="[..]));
+        assert_eq!(percent_decoded("a%2Bb%2fc%3D").as_deref(), Some(&b"a+b/c="[..]));
+        assert_eq!(percent_decoded("a%2"), None);
+        assert_eq!(percent_decoded("a%zz"), None);
+    }
 }

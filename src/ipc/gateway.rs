@@ -14,7 +14,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 
-use super::{event_service, service_name, IpcError, Origin, DEAD_EVENT, MAX_NODES, SAMPLE_EVENT};
+use super::{
+    event_service, service_name, IpcFrameError, IpcSetupError, Origin, DEAD_EVENT, MAX_NODES, SAMPLE_EVENT,
+};
 
 /// Longest slice a gateway publisher sends, elements; longer batches go out as several.
 pub const GATEWAY_MAX_SLICE: usize = 128;
@@ -28,8 +30,10 @@ pub const GATEWAY_MAX_SUBSCRIBERS: usize = 8;
 fn gateway_service<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], ()>, IpcError>
-{
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], ()>,
+    IpcSetupError,
+> {
     node.service_builder(&service_name(name)?)
         .publish_subscribe::<[T]>()
         .history_size(0)
@@ -39,7 +43,7 @@ fn gateway_service<T: Debug + ZeroCopySend + Copy + 'static>(
         .max_nodes(MAX_NODES)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|source| IpcError::OpenStream {
+        .map_err(|source| IpcSetupError::OpenStream {
             service: name.into(),
             source,
         })
@@ -52,14 +56,25 @@ pub struct GatewayPublisher<T: Debug + ZeroCopySend + Copy + 'static> {
     notifier: Notifier<ipc::Service>,
 }
 
+/// Publishers alive on a gateway's `topic` (the workers of a `run` that serves it).
+pub fn gateway_publishers<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    topic: Topic,
+    gateway: &str,
+) -> Result<usize, IpcSetupError> {
+    Ok(gateway_service::<T>(node, &topic.gateway_service_name(gateway))?
+        .dynamic_config()
+        .number_of_publishers())
+}
+
 impl<T: Debug + ZeroCopySend + Copy + 'static> GatewayPublisher<T> {
-    pub fn new(node: &Node<ipc::Service>, topic: Topic, gateway: &str) -> Result<Self, IpcError> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, gateway: &str) -> Result<Self, IpcSetupError> {
         let service = topic.gateway_service_name(gateway);
         let publisher = gateway_service::<T>(node, &service)?
             .publisher_builder()
             .initial_max_slice_len(GATEWAY_MAX_SLICE)
             .create()
-            .map_err(|source| IpcError::Publisher {
+            .map_err(|source| IpcSetupError::Publisher {
                 service: service.clone(),
                 source,
             })?;
@@ -72,7 +87,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> GatewayPublisher<T> {
         .notifier_builder()
         .default_event_id(EventId::new(SAMPLE_EVENT))
         .create()
-        .map_err(|source| IpcError::Notifier {
+        .map_err(|source| IpcSetupError::Notifier {
             service: service.clone(),
             source,
         })?;
@@ -85,23 +100,23 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> GatewayPublisher<T> {
 
     /// Sends `values` in slices of at most [`GATEWAY_MAX_SLICE`] (nothing when empty),
     /// copied once into shared memory, and notifies once per slice.
-    pub fn send(&self, values: &[T]) -> Result<(), IpcError> {
+    pub fn send(&self, values: &[T]) -> Result<(), IpcFrameError> {
         for chunk in values.chunks(GATEWAY_MAX_SLICE) {
-            let sample = self
-                .publisher
-                .loan_slice_uninit(chunk.len())
-                .map_err(|source| IpcError::Loan {
-                    service: self.service.clone(),
-                    source,
-                })?;
+            let sample =
+                self.publisher
+                    .loan_slice_uninit(chunk.len())
+                    .map_err(|source| IpcFrameError::Loan {
+                        service: self.service.clone(),
+                        source,
+                    })?;
             sample
                 .write_from_slice(chunk)
                 .send()
-                .map_err(|source| IpcError::Send {
+                .map_err(|source| IpcFrameError::Send {
                     service: self.service.clone(),
                     source,
                 })?;
-            self.notifier.notify().map_err(|source| IpcError::Notify {
+            self.notifier.notify().map_err(|source| IpcFrameError::Notify {
                 service: self.service.clone(),
                 source,
             })?;
@@ -133,13 +148,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Slice<T> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> GatewaySubscriber<T> {
-    pub fn new(node: &Node<ipc::Service>, topic: Topic, gateway: &str) -> Result<Self, IpcError> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, gateway: &str) -> Result<Self, IpcSetupError> {
         let service = topic.gateway_service_name(gateway);
         let subscriber = gateway_service::<T>(node, &service)?
             .subscriber_builder()
             .buffer_size(GATEWAY_BUFFER_SLICES)
             .create()
-            .map_err(|source| IpcError::Subscriber {
+            .map_err(|source| IpcSetupError::Subscriber {
                 service: service.clone(),
                 source,
             })?;
@@ -151,7 +166,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> GatewaySubscriber<T> {
         )?
         .listener_builder()
         .create()
-        .map_err(|source| IpcError::Listener {
+        .map_err(|source| IpcSetupError::Listener {
             service: service.clone(),
             source,
         })?;
@@ -172,11 +187,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> GatewaySubscriber<T> {
     }
 
     /// The next slice, zero-copy.
-    pub fn receive(&self) -> Result<Option<Slice<T>>, IpcError> {
+    pub fn receive(&self) -> Result<Option<Slice<T>>, IpcFrameError> {
         self.subscriber
             .receive()
             .map(|s| s.map(|sample| Slice { sample }))
-            .map_err(|source| IpcError::Receive {
+            .map_err(|source| IpcFrameError::Receive {
                 service: self.service.clone(),
                 source,
             })

@@ -31,7 +31,7 @@ use iceoryx2::service::service_name::ServiceNameError;
 use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError};
 
 pub use gateway::{
-    GatewayPublisher, GatewaySubscriber, Slice, GATEWAY_BUFFER_SLICES, GATEWAY_MAX_PUBLISHERS,
+    gateway_publishers, GatewayPublisher, GatewaySubscriber, Slice, GATEWAY_BUFFER_SLICES, GATEWAY_MAX_PUBLISHERS,
     GATEWAY_MAX_SLICE, GATEWAY_MAX_SUBSCRIBERS,
 };
 
@@ -59,9 +59,10 @@ pub const MAX_NODES: usize = 40;
 /// few publishers needs no more than this.
 pub const EXPIRED_CONNECTIONS: usize = 8;
 
-/// Why iceoryx2 refused, with iceoryx2's own error as the source.
+/// Setting up iceoryx2: configuration, nodes, services, ports and wait sets; once a
+/// stage runs, none of these can happen.
 #[derive(Debug, thiserror::Error)]
-pub enum IpcError {
+pub enum IpcSetupError {
     #[error("iceoryx2 configuration {file}: not a usable path")]
     ConfigPath {
         file: PathBuf,
@@ -153,6 +154,16 @@ pub enum IpcError {
         #[source]
         source: ListenerCreateError,
     },
+    #[error("creating the wait set")]
+    WaitSet(#[source] WaitSetCreateError),
+    #[error("attaching to the wait set")]
+    Attach(#[source] WaitSetAttachmentError),
+}
+
+/// Moving one message: loaning, sending, notifying, receiving, waiting. The only
+/// iceoryx2 errors a running stage handles.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcFrameError {
     #[error("service `{service}`: loaning a sample")]
     Loan {
         service: String,
@@ -177,12 +188,17 @@ pub enum IpcError {
         #[source]
         source: ReceiveError,
     },
-    #[error("creating the wait set")]
-    WaitSet(#[source] WaitSetCreateError),
-    #[error("attaching to the wait set")]
-    Attach(#[source] WaitSetAttachmentError),
     #[error("waiting")]
     Wait(#[source] WaitSetRunError),
+}
+
+/// Either, for an operation that sets up and then runs (a stage's whole life).
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error(transparent)]
+    Setup(#[from] IpcSetupError),
+    #[error(transparent)]
+    Frame(#[from] IpcFrameError),
 }
 
 /// Where processes meet: the iceoryx2 configuration (its prefix isolates
@@ -198,16 +214,16 @@ pub struct IpcSettings {
 impl IpcSettings {
     /// From an optional iceoryx2 config file and an optional prefix (else
     /// `$ERGOSTREAM_IPC_PREFIX`, else `ergostream_`).
-    pub fn new(config_file: Option<&std::path::Path>, prefix: Option<&str>) -> Result<Self, IpcError> {
+    pub fn new(config_file: Option<&std::path::Path>, prefix: Option<&str>) -> Result<Self, IpcSetupError> {
         let mut config = match config_file {
             Some(path) => {
                 let p = FilePath::new(path.as_os_str().as_encoded_bytes()).map_err(|source| {
-                    IpcError::ConfigPath {
+                    IpcSetupError::ConfigPath {
                         file: path.into(),
                         source,
                     }
                 })?;
-                Config::from_file(&p).map_err(|source| IpcError::ConfigFile {
+                Config::from_file(&p).map_err(|source| IpcSetupError::ConfigFile {
                     file: path.into(),
                     source,
                 })?
@@ -221,8 +237,8 @@ impl IpcSettings {
         let env = std::env::var(PREFIX_ENV).ok();
         let prefix = prefix.map(str::to_string).or(env);
         if let Some(prefix) = prefix.or_else(|| config_file.is_none().then(|| DEFAULT_PREFIX.to_string())) {
-            config.global.prefix =
-                FileName::new(prefix.as_bytes()).map_err(|source| IpcError::Prefix { prefix, source })?;
+            config.global.prefix = FileName::new(prefix.as_bytes())
+                .map_err(|source| IpcSetupError::Prefix { prefix, source })?;
         }
         Ok(IpcSettings {
             config,
@@ -230,8 +246,8 @@ impl IpcSettings {
         })
     }
 
-    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-        let name = NodeName::new(name).map_err(|source| IpcError::NodeName {
+    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcSetupError> {
+        let name = NodeName::new(name).map_err(|source| IpcSetupError::NodeName {
             name: name.into(),
             source,
         })?;
@@ -255,14 +271,14 @@ impl IpcSettings {
             }
             other => other,
         }
-        .map_err(IpcError::Node)?;
+        .map_err(IpcSetupError::Node)?;
         node_ids::seal(&self.config)?;
         Ok(node)
     }
 }
 
-fn service_name(name: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(name).map_err(|source| IpcError::ServiceName {
+fn service_name(name: &str) -> Result<ServiceName, IpcSetupError> {
+    ServiceName::new(name).map_err(|source| IpcSetupError::ServiceName {
         service: name.into(),
         source,
     })
@@ -275,7 +291,7 @@ fn event_service(
     name: &str,
     notifiers: usize,
     listeners: usize,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcSetupError> {
     node.service_builder(&service_name(name)?)
         .event()
         .max_nodes(MAX_NODES)
@@ -283,7 +299,7 @@ fn event_service(
         .max_listeners(listeners)
         .notifier_dead_event(EventId::new(DEAD_EVENT))
         .open_or_create()
-        .map_err(|source| IpcError::OpenEvent {
+        .map_err(|source| IpcSetupError::OpenEvent {
             service: name.into(),
             source,
         })
@@ -292,7 +308,8 @@ fn event_service(
 fn pubsub_service<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcSetupError>
+{
     node.service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
         .history_size(HISTORY_FRAMES)
@@ -302,10 +319,22 @@ fn pubsub_service<T: Debug + ZeroCopySend + Copy + 'static>(
         .max_nodes(MAX_NODES)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|source| IpcError::OpenStream {
+        .map_err(|source| IpcSetupError::OpenStream {
             service: name.into(),
             source,
         })
+}
+
+/// Publishers alive on `topic` of `subject` (a `run` that serves the subject publishes
+/// its loads); the service is made if it does not exist yet.
+pub fn stream_publishers<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    topic: Topic,
+    subject: u32,
+) -> Result<usize, IpcSetupError> {
+    Ok(pubsub_service::<T>(node, &topic.service_name(subject))?
+        .dynamic_config()
+        .number_of_publishers())
 }
 
 /// Publishes one topic of one subject and wakes its listeners.
@@ -316,12 +345,12 @@ pub struct StreamPublisher<T: Debug + ZeroCopySend + Copy + 'static> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
-    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcSetupError> {
         let service = topic.service_name(subject);
         let publisher = pubsub_service::<T>(node, &service)?
             .publisher_builder()
             .create()
-            .map_err(|source| IpcError::Publisher {
+            .map_err(|source| IpcSetupError::Publisher {
                 service: service.clone(),
                 source,
             })?;
@@ -334,7 +363,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
         .notifier_builder()
         .default_event_id(EventId::new(SAMPLE_EVENT))
         .create()
-        .map_err(|source| IpcError::Notifier {
+        .map_err(|source| IpcSetupError::Notifier {
             service: service.clone(),
             source,
         })?;
@@ -346,15 +375,15 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
     }
 
     /// Sends a copy of `value`; returns how many subscribers received it.
-    pub fn send(&self, value: &T) -> Result<usize, IpcError> {
+    pub fn send(&self, value: &T) -> Result<usize, IpcFrameError> {
         let sent = self
             .publisher
             .send_copy(*value)
-            .map_err(|source| IpcError::Send {
+            .map_err(|source| IpcFrameError::Send {
                 service: self.service.clone(),
                 source,
             })?;
-        self.notifier.notify().map_err(|source| IpcError::Notify {
+        self.notifier.notify().map_err(|source| IpcFrameError::Notify {
             service: self.service.clone(),
             source,
         })?;
@@ -409,19 +438,19 @@ pub struct Events {
 fn stream_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     service: &str,
-) -> Result<Subscriber<ipc::Service, T, ()>, IpcError> {
+) -> Result<Subscriber<ipc::Service, T, ()>, IpcSetupError> {
     pubsub_service::<T>(node, service)?
         .subscriber_builder()
         .buffer_size(BUFFER_FRAMES)
         .create()
-        .map_err(|source| IpcError::Subscriber {
+        .map_err(|source| IpcSetupError::Subscriber {
             service: service.to_string(),
             source,
         })
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
-    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcSetupError> {
         let service = topic.service_name(subject);
         let subscriber = stream_subscriber::<T>(node, &service)?;
         let listener = event_service(
@@ -432,7 +461,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
         )?
         .listener_builder()
         .create()
-        .map_err(|source| IpcError::Listener {
+        .map_err(|source| IpcSetupError::Listener {
             service: service.clone(),
             source,
         })?;
@@ -459,14 +488,14 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
 
     /// The next received value, copied out (the sample is released at once); its
     /// publisher is then [`Self::last_origin`].
-    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+    pub fn receive(&self) -> Result<Option<T>, IpcFrameError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => {
                 self.last_origin.set(Some(Origin::of(sample.header())));
                 Ok(Some(*sample))
             }
             Ok(None) => Ok(None),
-            Err(source) => Err(IpcError::Receive {
+            Err(source) => Err(IpcFrameError::Receive {
                 service: self.service.clone(),
                 source,
             }),
@@ -488,7 +517,7 @@ pub struct PolledSubscriber<T: Debug + ZeroCopySend + Copy + 'static> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> PolledSubscriber<T> {
-    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcError> {
+    pub fn new(node: &Node<ipc::Service>, topic: Topic, subject: u32) -> Result<Self, IpcSetupError> {
         let service = topic.service_name(subject);
         let subscriber = stream_subscriber::<T>(node, &service)?;
         Ok(PolledSubscriber { service, subscriber })
@@ -506,7 +535,7 @@ const FILES_BESIDES: u64 = 128;
 /// Raises the open-file limit to its hard limit if the publishers of `topics` topics
 /// for each of `subjects` need more than the soft one; refuses when even the hard limit
 /// is too low.
-pub fn reserve_open_files(subjects: usize, topics: u64) -> Result<(), IpcError> {
+pub fn reserve_open_files(subjects: usize, topics: u64) -> Result<(), IpcSetupError> {
     let per_subject = topics * FILES_PER_TOPIC;
     let needed = subjects as u64 * per_subject + FILES_BESIDES;
     let mut limit = libc::rlimit {
@@ -525,7 +554,7 @@ pub fn reserve_open_files(subjects: usize, topics: u64) -> Result<(), IpcError> 
             }
         }
     }
-    Err(IpcError::OpenFiles {
+    Err(IpcSetupError::OpenFiles {
         subjects,
         per_subject,
         needed,
@@ -542,7 +571,7 @@ pub const DEAD_NODE_SWEEP_PERIOD: Duration = Duration::from_secs(1);
 /// per stream per missed deadline grows with streams × nodes.
 pub fn sweep_dead_nodes(node: &Node<ipc::Service>) {
     static LAST_NS: AtomicU64 = AtomicU64::new(0);
-    let now = crate::clock::monotonic_ns();
+    let now = crate::support::clock::monotonic_ns();
     let last = LAST_NS.load(Ordering::Relaxed);
     let due = last == 0 || now.saturating_sub(last) >= DEAD_NODE_SWEEP_PERIOD.as_nanos() as u64;
     if due
@@ -568,3 +597,21 @@ pub fn sleep_until(node: &Node<ipc::Service>, deadline: std::time::Instant) -> b
         }
     }
 }
+
+/// Lets `?` take an [`IpcSetupError`] or an [`IpcFrameError`] into an error enum whose
+/// `Ipc` variant holds an [`IpcError`].
+macro_rules! ipc_error_from {
+    ($($t:ty),+) => {$(
+        impl From<$crate::ipc::IpcSetupError> for $t {
+            fn from(e: $crate::ipc::IpcSetupError) -> Self {
+                Self::Ipc(e.into())
+            }
+        }
+        impl From<$crate::ipc::IpcFrameError> for $t {
+            fn from(e: $crate::ipc::IpcFrameError) -> Self {
+                Self::Ipc(e.into())
+            }
+        }
+    )+};
+}
+pub(crate) use ipc_error_from;

@@ -5,7 +5,7 @@
 //! or truncate it (iceoryx2 then waits for it forever, start-up hangs). Before every
 //! node is created here the segment is checked:
 //!
-//! - owned by another user, or not a regular file: refused ([`IpcError::ForeignSegment`]);
+//! - owned by another user, or not a regular file: refused ([`IpcSetupError::ForeignSegment`]);
 //! - ours but empty (truncated, or a creation that never finished within iceoryx2's
 //!   creation timeout) or its content refused by iceoryx2: removed and created anew,
 //!   with a warning. Node ids stay unique: they also hold the process id and the
@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use iceoryx2_bb_elementary::package_version::PackageVersion;
 
-use super::IpcError;
+use super::IpcSetupError;
 
 /// Where POSIX shared memory lives on Linux.
 const SHM_DIR: &str = "/dev/shm";
@@ -35,7 +35,7 @@ const PRIVATE_MODE: u32 = 0o600;
 const POLL: Duration = Duration::from_millis(10);
 
 /// The node-id segment of `config`'s prefix, if it exists.
-fn find(config: &Config) -> Result<Option<(PathBuf, Metadata)>, IpcError> {
+fn find(config: &Config) -> Result<Option<(PathBuf, Metadata)>, IpcSetupError> {
     let prefix = config.global.prefix.to_string();
     let ver = PackageVersion::get();
     let tail = format!(
@@ -52,10 +52,10 @@ fn find(config: &Config) -> Result<Option<(PathBuf, Metadata)>, IpcError> {
         return match std::fs::symlink_metadata(&path) {
             Ok(meta) => Ok(Some((path, meta))),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(source) => Err(IpcError::SegmentInspect { path, source }),
+            Err(source) => Err(IpcSetupError::SegmentInspect { path, source }),
         };
     }
-    let dir = std::fs::read_dir(SHM_DIR).map_err(|source| IpcError::SegmentInspect {
+    let dir = std::fs::read_dir(SHM_DIR).map_err(|source| IpcSetupError::SegmentInspect {
         path: SHM_DIR.into(),
         source,
     })?;
@@ -72,7 +72,7 @@ fn find(config: &Config) -> Result<Option<(PathBuf, Metadata)>, IpcError> {
             continue;
         }
         let path = entry.path();
-        let meta = std::fs::symlink_metadata(&path).map_err(|source| IpcError::SegmentInspect {
+        let meta = std::fs::symlink_metadata(&path).map_err(|source| IpcSetupError::SegmentInspect {
             path: path.clone(),
             source,
         })?;
@@ -84,7 +84,7 @@ fn find(config: &Config) -> Result<Option<(PathBuf, Metadata)>, IpcError> {
 
 /// Checks the segment before a node is created: refuses a foreign one, repairs a
 /// damaged one of ours, makes ours private. Returns within iceoryx2's creation timeout.
-pub(super) fn check(config: &Config) -> Result<(), IpcError> {
+pub(super) fn check(config: &Config) -> Result<(), IpcSetupError> {
     // SAFETY: geteuid(2) has no preconditions.
     let uid = unsafe { libc::geteuid() };
     let started = Instant::now();
@@ -93,7 +93,7 @@ pub(super) fn check(config: &Config) -> Result<(), IpcError> {
             return Ok(());
         };
         if !meta.file_type().is_file() || meta.uid() != uid {
-            return Err(IpcError::ForeignSegment {
+            return Err(IpcSetupError::ForeignSegment {
                 path,
                 owner: meta.uid(),
                 uid,
@@ -117,7 +117,7 @@ pub(super) fn check(config: &Config) -> Result<(), IpcError> {
 }
 
 /// After iceoryx2 refused the segment's content: removes it if it is ours.
-pub(super) fn discard_if_ours(config: &Config) -> Result<bool, IpcError> {
+pub(super) fn discard_if_ours(config: &Config) -> Result<bool, IpcSetupError> {
     // SAFETY: geteuid(2) has no preconditions.
     let uid = unsafe { libc::geteuid() };
     match find(config)? {
@@ -130,7 +130,7 @@ pub(super) fn discard_if_ours(config: &Config) -> Result<bool, IpcError> {
 }
 
 /// After a node was created: the segment iceoryx2 may just have created, made private.
-pub(super) fn seal(config: &Config) -> Result<(), IpcError> {
+pub(super) fn seal(config: &Config) -> Result<(), IpcSetupError> {
     // SAFETY: geteuid(2) has no preconditions.
     let uid = unsafe { libc::geteuid() };
     match find(config)? {
@@ -141,16 +141,16 @@ pub(super) fn seal(config: &Config) -> Result<(), IpcError> {
     }
 }
 
-fn make_private(path: &Path) -> Result<(), IpcError> {
+fn make_private(path: &Path) -> Result<(), IpcSetupError> {
     std::fs::set_permissions(path, std::fs::Permissions::from_mode(PRIVATE_MODE)).map_err(|source| {
-        IpcError::SegmentInspect {
+        IpcSetupError::SegmentInspect {
             path: path.into(),
             source,
         }
     })
 }
 
-fn remove_damaged(path: &Path, why: &str) -> Result<(), IpcError> {
+fn remove_damaged(path: &Path, why: &str) -> Result<(), IpcSetupError> {
     tracing::warn!(
         segment = %path.display(),
         "iceoryx2's node-id segment is damaged ({why}); removed, a new one is created"
@@ -158,7 +158,7 @@ fn remove_damaged(path: &Path, why: &str) -> Result<(), IpcError> {
     match std::fs::remove_file(path) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(source) => Err(IpcError::SegmentInspect {
+        Err(source) => Err(IpcSetupError::SegmentInspect {
             path: path.into(),
             source,
         }),

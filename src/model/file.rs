@@ -10,10 +10,13 @@ use ahash::{AHashMap, AHashSet};
 use serde::de::{Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
 
+use super::axis::parse_axis;
 use super::expr::Scalar;
-use super::ranges::{self, MAX_ANGLE_RAD, MAX_LENGTH_M, MAX_RADIUS_M};
-use crate::files::ReadError;
-use crate::text::Shown;
+pub use super::inertia::InertiaSpec;
+use super::ranges;
+pub use super::ranges::Fault;
+use crate::support::files::ReadError;
+use crate::support::text::Shown;
 
 /// A whole model file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -151,21 +154,6 @@ pub struct SegmentSpec {
     pub source: String,
 }
 
-/// Inertia tensor components, kg m^2.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct InertiaSpec {
-    pub xx: f64,
-    pub yy: f64,
-    pub zz: f64,
-    #[serde(default)]
-    pub xy: f64,
-    #[serde(default)]
-    pub xz: f64,
-    #[serde(default)]
-    pub yz: f64,
-}
-
 /// When the loads a joint reports are physically meaningful.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -247,42 +235,6 @@ impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}: field `{}`: {}", self.item, self.field, self.fault)
     }
-}
-
-/// What is wrong with one field. The ranges and their reasons: [`super::ranges`].
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum Fault {
-    /// Ids, parents, names, references, axes, signs.
-    #[error("{0}")]
-    Structure(String),
-    #[error("{value} is not finite")]
-    NotFinite { value: Shown },
-    #[error("{value} kg is outside {}-{} kg, the range of human body mass", ranges::BODY_MASS_KG.0, ranges::BODY_MASS_KG.1)]
-    BodyMass { value: Shown },
-    #[error("{value} m is outside {}-{} m, the range of human stature", ranges::STATURE_M.0, ranges::STATURE_M.1)]
-    Stature { value: Shown },
-    #[error("{value} years is outside {}-{} years", ranges::AGE_YEARS.0, ranges::AGE_YEARS.1)]
-    Age { value: Shown },
-    #[error("{value} m is outside 0-{MAX_LENGTH_M} m (no body segment is that long)")]
-    Length { value: Shown },
-    #[error("{value} m is not a segment length: above 0, at most {MAX_LENGTH_M} m")]
-    MeasuredLength { value: Shown },
-    #[error("{value} m is outside -{MAX_LENGTH_M} to {MAX_LENGTH_M} m (no body segment is that long)")]
-    Offset { value: Shown },
-    #[error("{value} rad is more than a full turn ({MAX_ANGLE_RAD:.4} rad) either way")]
-    Angle { value: Shown },
-    #[error("{value} kg is not a positive number up to the body mass, {body} kg")]
-    SegmentMass { value: Shown, body: Shown },
-    #[error("the segments together weigh {total} kg, more than the body mass {body} kg")]
-    TotalMass { total: Shown, body: Shown },
-    #[error("{distance} m from the frame origin: a centre of mass lies within its segment, at most {MAX_LENGTH_M} m long")]
-    ComDistance { distance: Shown },
-    #[error("not positive definite (principal moments {} {} {} kg m^2)", moments[0], moments[1], moments[2])]
-    InertiaNotPositive { moments: [Shown; 3] },
-    #[error("not a physical inertia: principal moment {largest} kg m^2 exceeds the sum of the other two")]
-    InertiaTriangle { largest: Shown },
-    #[error("principal moment {moment} kg m^2 exceeds mass x ({MAX_RADIUS_M} m)^2 = {max} kg m^2: no part of a segment lies that far from its centre of mass")]
-    InertiaTooLarge { moment: Shown, max: Shown },
 }
 
 /// Why a model file could not be loaded.
@@ -437,28 +389,12 @@ fn locate(text: &str, offset: usize) -> Option<(String, String, toml::Value)> {
     None
 }
 
-/// Parses a signed axis name (`"x"`, `"-y"`, `"+z"`) into (index, sign).
-pub fn parse_axis(s: &str) -> Option<(usize, f64)> {
-    let t = s.trim();
-    let (sign, t) = match t.strip_prefix('-') {
-        Some(r) => (-1.0, r),
-        None => (1.0, t.strip_prefix('+').unwrap_or(t)),
-    };
-    let i = match t {
-        "x" => 0,
-        "y" => 1,
-        "z" => 2,
-        _ => return None,
-    };
-    Some((i, sign))
-}
-
 impl ModelFile {
     /// Parses TOML text; `file` names the source in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, ModelError> {
         toml::from_str(text).map_err(|e| {
             let offset = e.span().map(|s| s.start);
-            let (line, column, message) = crate::files::toml_error(text, &e);
+            let (line, column, message) = crate::support::files::toml_error(text, &e);
             let file = file.to_string();
             match offset.and_then(|o| locate(text, o)) {
                 Some((item, field, toml::Value::Array(a)))
@@ -492,10 +428,10 @@ impl ModelFile {
         })
     }
 
-    /// Reads and parses a model file of at most [`crate::files::MAX_CONFIG_BYTES`].
+    /// Reads and parses a model file of at most [`crate::support::files::MAX_CONFIG_BYTES`].
     pub fn read(path: &Path) -> Result<Self, ModelError> {
         let file = path.display().to_string();
-        let text = crate::files::read_config(path).map_err(|e| match e {
+        let text = crate::support::files::read_config(path).map_err(|e| match e {
             ReadError::Io { file, source } => ModelError::Io { file, source },
             e => ModelError::Input(e),
         })?;

@@ -2,9 +2,27 @@
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
-use super::file::{parse_axis, Fault, InertiaSpec};
+use serde::{Deserialize, Serialize};
+
+use super::axis::parse_axis;
+use super::ranges::Fault;
 use super::ranges::{MAX_RADIUS_M, ROUNDING};
-use crate::text::Shown;
+use crate::support::text::Shown;
+
+/// Inertia tensor components, kg m^2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct InertiaSpec {
+    pub xx: f64,
+    pub yy: f64,
+    pub zz: f64,
+    #[serde(default)]
+    pub xy: f64,
+    #[serde(default)]
+    pub xz: f64,
+    #[serde(default)]
+    pub yz: f64,
+}
 
 /// The symmetric tensor of the six components, kg m^2.
 pub fn tensor(i: &InertiaSpec) -> Matrix3<f64> {

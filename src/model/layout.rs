@@ -11,7 +11,7 @@ use std::fmt;
 
 use ergostream_proto::{SensorSite, N_SENSORS};
 
-use crate::files::excerpt;
+use crate::support::files::excerpt;
 
 /// A set of sensor sites (bit i: [`SensorSite`] i).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -5,6 +5,8 @@
 //! base; every frame `i > 0` has `parent < i`, so one forward and one backward sweep over
 //! the flat arrays visit a tree in the right order.
 
+pub mod anthropometry;
+mod axis;
 mod expr;
 pub mod file;
 pub mod inertia;
@@ -13,7 +15,6 @@ pub mod mvn;
 pub mod ranges;
 pub mod sensors;
 pub mod spec;
-pub mod subject;
 pub mod urdf;
 
 use std::path::Path;
@@ -253,7 +254,7 @@ impl Model {
                 long_axis: s
                     .long_axis
                     .as_deref()
-                    .and_then(file::parse_axis)
+                    .and_then(axis::parse_axis)
                     .map(|(i, sign)| {
                         let mut v = Vector3::zeros();
                         v[i] = sign;
@@ -294,7 +295,7 @@ impl Model {
                     name: format!("{}_{}", j.name, o.name),
                     joint: ji,
                     frame: o.frame,
-                    axis: file::parse_axis(&o.axis).expect("validated").0,
+                    axis: axis::parse_axis(&o.axis).expect("validated").0,
                     sign: o.sign,
                     positive: o.positive.clone(),
                 });

@@ -5,11 +5,10 @@
 //! through on its way to a [`Model`](super::Model).
 //!
 //! Within these ranges every model gives finite joint loads for every joint state
-//! within the input bounds of [`crate::batch`] (a seeded random test checks it): the
+//! within the input bounds of the `dynamics` command (a seeded random test checks it): the
 //! largest possible loads are many orders of magnitude below the largest `f64`.
 
-use super::file::Fault;
-use crate::text::Shown;
+use crate::support::text::Shown;
 
 /// Whole-body mass, kg: from a premature newborn (about 1 kg) to beyond anyone who can
 /// stand and work in a suit (the heaviest people on record, above 600 kg, were
@@ -140,4 +139,40 @@ mod tests {
         assert!(check_com(&[0.0, 1.5, 0.0]).is_ok());
         assert!(check_com(&[1.0, 1.0, 1.0]).is_err());
     }
+}
+
+/// What is wrong with one field. The ranges and their reasons: [`super::ranges`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    /// Ids, parents, names, references, axes, signs.
+    #[error("{0}")]
+    Structure(String),
+    #[error("{value} is not finite")]
+    NotFinite { value: Shown },
+    #[error("{value} kg is outside {}-{} kg, the range of human body mass", BODY_MASS_KG.0, BODY_MASS_KG.1)]
+    BodyMass { value: Shown },
+    #[error("{value} m is outside {}-{} m, the range of human stature", STATURE_M.0, STATURE_M.1)]
+    Stature { value: Shown },
+    #[error("{value} years is outside {}-{} years", AGE_YEARS.0, AGE_YEARS.1)]
+    Age { value: Shown },
+    #[error("{value} m is outside 0-{MAX_LENGTH_M} m (no body segment is that long)")]
+    Length { value: Shown },
+    #[error("{value} m is not a segment length: above 0, at most {MAX_LENGTH_M} m")]
+    MeasuredLength { value: Shown },
+    #[error("{value} m is outside -{MAX_LENGTH_M} to {MAX_LENGTH_M} m (no body segment is that long)")]
+    Offset { value: Shown },
+    #[error("{value} rad is more than a full turn ({MAX_ANGLE_RAD:.4} rad) either way")]
+    Angle { value: Shown },
+    #[error("{value} kg is not a positive number up to the body mass, {body} kg")]
+    SegmentMass { value: Shown, body: Shown },
+    #[error("the segments together weigh {total} kg, more than the body mass {body} kg")]
+    TotalMass { total: Shown, body: Shown },
+    #[error("{distance} m from the frame origin: a centre of mass lies within its segment, at most {MAX_LENGTH_M} m long")]
+    ComDistance { distance: Shown },
+    #[error("not positive definite (principal moments {} {} {} kg m^2)", moments[0], moments[1], moments[2])]
+    InertiaNotPositive { moments: [Shown; 3] },
+    #[error("not a physical inertia: principal moment {largest} kg m^2 exceeds the sum of the other two")]
+    InertiaTriangle { largest: Shown },
+    #[error("principal moment {moment} kg m^2 exceeds mass x ({MAX_RADIUS_M} m)^2 = {max} kg m^2: no part of a segment lies that far from its centre of mass")]
+    InertiaTooLarge { moment: Shown, max: Shown },
 }

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use super::subject::{Subject, SubjectError};
+use super::anthropometry::{Anthropometry, AnthropometryError};
 use super::{Model, ModelError, ModelFile, Sex, PRESETS};
 
 /// A body: model source and subject.
@@ -14,14 +14,14 @@ pub struct BodySpec {
     /// Built-in model preset (see [`PRESETS`]).
     pub preset: String,
     /// The subject the model is fitted to; `None` keeps the model file's own.
-    pub subject: Option<SubjectSpec>,
+    pub subject: Option<AnthropometrySpec>,
     /// Measured segment lengths replacing the scaled ones (name, m), e.g. `("l27", 0.31)`.
     pub lengths: Vec<(String, f64)>,
 }
 
 /// Who the model is fitted to.
 #[derive(Debug, Clone, PartialEq)]
-pub enum SubjectSpec {
+pub enum AnthropometrySpec {
     /// The paper's example subject (tables 2-4).
     Paper,
     /// Lengths scaled by stature, masses by body mass.
@@ -45,14 +45,14 @@ pub enum BodyError {
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
-    Subject(#[from] SubjectError),
+    Anthropometry(#[from] AnthropometryError),
 }
 
 impl BodySpec {
     /// The subject as a session header names it: `paper`, or `height=… mass=… sex=…`.
     pub fn profile(&self) -> String {
         match &self.subject {
-            Some(SubjectSpec::Anthropometrics {
+            Some(AnthropometrySpec::Anthropometrics {
                 stature_m,
                 mass_kg,
                 sex,
@@ -82,13 +82,13 @@ impl BodySpec {
             }
         };
         let subject = match &self.subject {
-            Some(SubjectSpec::Anthropometrics {
+            Some(AnthropometrySpec::Anthropometrics {
                 stature_m,
                 mass_kg,
                 sex,
-            }) => Some(Subject::from_anthropometrics(*stature_m, *mass_kg, *sex)?),
-            Some(SubjectSpec::Paper) => Some(Subject::paper()),
-            None if !self.lengths.is_empty() => Some(Subject::paper()),
+            }) => Some(Anthropometry::from_anthropometrics(*stature_m, *mass_kg, *sex)?),
+            Some(AnthropometrySpec::Paper) => Some(Anthropometry::paper()),
+            None if !self.lengths.is_empty() => Some(Anthropometry::paper()),
             None => None,
         };
         if let Some(mut subject) = subject {

@@ -224,7 +224,7 @@ impl Calibrator {
     /// the layout present in at least half of its frames (a detected layout: the
     /// sensors that are, the required ones among them). A window that ends without a
     /// sensor it needs sets [`Self::missing`] and a new window starts.
-    pub fn push(&mut self, frame: &ImuFrame) -> Option<Calibration> {
+    pub fn observe(&mut self, frame: &ImuFrame) -> Option<Calibration> {
         if !self.armed {
             return None;
         }
@@ -433,7 +433,7 @@ impl Calibrator {
         q: &[f64],
         current: &mut Option<Calibration>,
     ) -> CalibrationStep {
-        let Some(c) = self.push(frame) else {
+        let Some(c) = self.observe(frame) else {
             if current.is_none() {
                 let (n, need) = self.progress();
                 return CalibrationStep::Waiting(n, need);

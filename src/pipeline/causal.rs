@@ -70,7 +70,7 @@ impl CausalFilter {
     /// Bridges `gap` lost frames by holding `held`, the last sample.
     pub fn bridge(&mut self, gap: u64, held: &RawKinematics) {
         for _ in 0..gap {
-            self.push(held);
+            self.feed(held);
             self.filled_in_window = self.warm_frames;
         }
     }
@@ -79,7 +79,7 @@ impl CausalFilter {
     /// accelerations and base motion into `out` (its hand load is left alone) and
     /// returns [`flags::WARMING_UP`] and [`flags::GAP_BRIDGED`] as they apply.
     pub fn process(&mut self, input: &RawKinematics, out: &mut State) -> u32 {
-        self.push(input);
+        self.feed(input);
         self.frames_since_restart += 1;
         self.filled_in_window = self.filled_in_window.saturating_sub(1);
         let mut filter_flags = 0;
@@ -110,17 +110,17 @@ impl CausalFilter {
         filter_flags
     }
 
-    fn push(&mut self, input: &RawKinematics) {
+    fn feed(&mut self, input: &RawKinematics) {
         let [v, r, a] = &mut self.angle_out;
         if self.rates_from_gyro {
             // Rates come from the gyroscopes: only the angles' value is needed.
-            self.angles.push_value(&input.q, v, r, a);
+            self.angles.process_value(&input.q, v, r, a);
             let [v, r, a] = &mut self.rate_out;
-            self.rates.push(&input.qd, v, r, a);
+            self.rates.process(&input.qd, v, r, a);
         } else {
-            self.angles.push(&input.q, v, r, a);
+            self.angles.process(&input.q, v, r, a);
         }
         let [v, r, a] = &mut self.base_out;
-        self.base.push(&input.base_sensor_in_base, v, r, a);
+        self.base.process(&input.base_sensor_in_base, v, r, a);
     }
 }

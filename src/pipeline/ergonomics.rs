@@ -352,7 +352,7 @@ impl Ergonomics {
     /// One filtered sample at sensor time `t_ns`: joint angles `q` (rad), the base's
     /// acceleration minus gravity in the base frame (m/s^2) and the hand load (kg).
     /// Its lift (when one ended), scores (when due) and alerts are in the stage's fields.
-    pub fn push(
+    pub fn process(
         &mut self,
         model: &Model,
         t_ns: u64,
@@ -605,7 +605,7 @@ impl Ergonomics {
     }
 
     /// The hand geometry of joint angles `q` (rad) with `base_acc_in_base` (m/s^2) as
-    /// [`Ergonomics::push`] measures it at a lift's ends.
+    /// [`Ergonomics::process`] measures it at a lift's ends.
     pub fn hand_geometry(
         &mut self,
         model: &Model,
@@ -644,7 +644,7 @@ mod tests {
         for k in 0..(30 * 60 * 10) {
             let t = k as u64 * s / 10;
             let kg = if (t / s) % 20 < 2 { 10.0 } else { 0.0 };
-            e.push(&model, t, k as u64, &q, &up, kg);
+            e.process(&model, t, k as u64, &q, &up, kg);
             if let Some(l) = e.lift_score {
                 lifts += 1;
                 first_f.get_or_insert(l.frequency_per_min);
@@ -667,9 +667,9 @@ mod tests {
         let (model, mut e) = stage();
         let q = vec![0.0; model.nv()];
         let up = Vector3::new(0.0, 9.81, 0.0);
-        e.push(&model, 0, 0, &q, &up, 5.0);
+        e.process(&model, 0, 0, &q, &up, 5.0);
         e.interrupt(1);
-        e.push(&model, 10_000_000, 2, &q, &up, 0.0);
+        e.process(&model, 10_000_000, 2, &q, &up, 0.0);
         assert!(e.lift_score.is_none());
         assert_eq!(e.lifts_broken, 1);
     }

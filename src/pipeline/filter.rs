@@ -29,11 +29,11 @@ pub enum FilterKind {
 pub enum FilterError {
     #[error("Butterworth order {0}: must be even and between 2 and 12")]
     Order(usize),
-    #[error("cut-off {cutoff_hz} Hz: must lie between 0 and the Nyquist frequency {nyquist_hz} Hz")]
+    #[error("cut-off {} Hz: must lie between 0 and the Nyquist frequency {} Hz", crate::support::text::Shown(*cutoff_hz), crate::support::text::Shown(*nyquist_hz))]
     Cutoff { cutoff_hz: f64, nyquist_hz: f64 },
-    #[error("Savitzky–Golay half window {half_window_s} s at {rate_hz} Hz: must be 1 to {MAX_HALF_WINDOW} samples")]
+    #[error("Savitzky–Golay half window {} s at {} Hz: must be 1 to {MAX_HALF_WINDOW} samples", crate::support::text::Shown(*half_window_s), crate::support::text::Shown(*rate_hz))]
     Window { half_window_s: f64, rate_hz: f64 },
-    #[error("sample rate {0} Hz: must be positive")]
+    #[error("sample rate {} Hz: must be positive", crate::support::text::Shown(*.0))]
     Rate(f64),
 }
 
@@ -290,9 +290,9 @@ impl ChannelFilter {
         self.primed = false;
     }
 
-    /// As [`Self::push`], for a caller that needs the value only (the Savitzky–Golay
+    /// As [`Self::process`], for a caller that needs the value only (the Savitzky–Golay
     /// filter then skips its derivative sums).
-    pub fn push_value(
+    pub fn process_value(
         &mut self,
         x: &[f64],
         value: &mut [f64],
@@ -305,13 +305,13 @@ impl ChannelFilter {
             ring_push(ring, head, &x[..self.channels], prime);
             weighted_sum(ring, *head, &weights[0], &mut value[..self.channels]);
         } else {
-            self.push(x, value, scratch_rate, scratch_acc);
+            self.process(x, value, scratch_rate, scratch_acc);
         }
     }
 
     /// Takes one sample per channel; writes the filtered value and its first and second
     /// time derivatives (unit/s, unit/s^2), all for the instant [`Self::delay_s`] ago.
-    pub fn push(&mut self, x: &[f64], value: &mut [f64], rate: &mut [f64], acc: &mut [f64]) {
+    pub fn process(&mut self, x: &[f64], value: &mut [f64], rate: &mut [f64], acc: &mut [f64]) {
         debug_assert_eq!(x.len(), self.channels);
         let dt = self.period_s;
         let prime = !self.primed;

@@ -18,7 +18,7 @@
 //! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing and keeps
 //! only what the next frame needs: its Newton–Euler results go to a [`Data`] of the
 //! caller's, which a thread running many subjects shares among them), and
-//! [`offline::OfflinePipeline`], over a recording with the zero-phase filter.
+//! [`offline::ZeroPhasePipeline`], over a recording with the zero-phase filter.
 //! [`recording`] runs either over a whole recording.
 //!
 //! Names of frames and rotations: a rotation taking frame-b coordinates to frame a is
@@ -35,9 +35,10 @@ pub mod heading;
 pub mod kinematics;
 pub mod loads;
 pub mod monitor;
-pub mod offline;
-pub mod recording;
+pub mod recording_run;
+pub mod row;
 pub mod zero_phase;
+pub mod zero_phase_run;
 
 use ergostream_proto::{flags, ImuFrame, SensorSite};
 
@@ -601,11 +602,11 @@ impl SubjectPipeline {
         if self.flags & flags::WARMING_UP == 0 {
             let events = self
                 .monitor
-                .push(self.estimate_time_ns, frame.sequence, l5s1.values());
+                .process(self.estimate_time_ns, frame.sequence, l5s1.values());
             for alert in events {
                 self.alerts.push(*alert);
             }
-            self.ergonomics.push(
+            self.ergonomics.process(
                 model,
                 self.estimate_time_ns,
                 frame.sequence,

@@ -492,7 +492,7 @@ impl Monitor {
 
     /// Judges one sample of `[extension, lateral flexion, twist, compression]` at time
     /// `t_ns`; returns the alert events it raised.
-    pub fn push(&mut self, t_ns: u64, sequence: u64, values: [f64; 4]) -> impl Iterator<Item = &Alert> {
+    pub fn process(&mut self, t_ns: u64, sequence: u64, values: [f64; 4]) -> impl Iterator<Item = &Alert> {
         let dt = self.last_ns.map_or(0.0, |l| t_ns.saturating_sub(l) as f64 * 1e-9);
         self.last_ns = Some(t_ns);
         self.events.clear();

@@ -227,9 +227,9 @@ impl fmt::Display for Field {
 /// An input the equation cannot take.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum NioshError {
-    #[error("{field} is not a finite number ({value})")]
+    #[error("{field} is not a finite number ({})", crate::support::text::Shown(*value))]
     NotFinite { field: Field, value: f64 },
-    #[error("{field} is negative ({value})")]
+    #[error("{field} is negative ({})", crate::support::text::Shown(*value))]
     Negative { field: Field, value: f64 },
 }
 

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use ergostream_proto::{is_gateway_name, MAX_GATEWAY_NAME};
 use serde::Deserialize;
 
-use crate::files::{read_config, toml_error, ReadError};
 use crate::model::layout::{LayoutError, SensorLayout};
 use crate::pipeline::calibrate::LayoutSource;
 use crate::pipeline::ergonomics::ErgonomicsConfig;
@@ -15,10 +14,11 @@ use crate::pipeline::monitor::{Limits, LimitsError};
 use crate::pipeline::{
     check_layout, filter_choice, FilterChoice, PipelineError, Root, DEFAULT_FILTER, DEFAULT_ROOT, FILTERS,
 };
+use crate::support::files::{read_config, toml_error, ReadError};
 
 /// Why a configuration file was refused.
 #[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
+pub enum ServiceConfigError {
     #[error(transparent)]
     Read(#[from] ReadError),
     #[error("{}:{line}:{column}: {message}", file.display())]
@@ -41,7 +41,7 @@ pub enum InvalidConfig {
     Root(String),
     #[error("headings: unknown `{0}` (known: {known})", known = HeadingMode::ALL.map(|m| m.name()).join(", "))]
     Headings(String),
-    #[error("cumulative_period_s: {0}: must be a positive number of seconds")]
+    #[error("cumulative_period_s: {}: must be a positive number of seconds", crate::support::text::Shown(*.0))]
     CumulativePeriod(f64),
     #[error("{key}: {source}")]
     Limits { key: String, source: LimitsError },
@@ -110,6 +110,9 @@ pub struct ServiceConfig {
     /// The ergonomic scores' settings for every subject (NIOSH coupling and work
     /// duration, the RULA/REBA scoring period)...
     pub ergonomics: ErgonomicsConfig,
+    /// Serve subjects that another running service already serves (every load and
+    /// alert then comes out twice); by default such a start is refused.
+    pub allow_second_service: bool,
 }
 
 /// A subject's own settings; the others are the common ones.
@@ -137,29 +140,30 @@ impl Default for ServiceConfig {
             gateway: None,
             workers: None,
             ergonomics: ErgonomicsConfig::default(),
+            allow_second_service: false,
         }
     }
 }
 
 impl ServiceConfig {
-    /// Reads (at most [`crate::files::MAX_CONFIG_BYTES`]) and checks a configuration
+    /// Reads (at most [`crate::support::files::MAX_CONFIG_BYTES`]) and checks a configuration
     /// file; errors name the file and the key, syntax errors its line and column.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+    pub fn load(path: &Path) -> Result<Self, ServiceConfigError> {
         Self::parse(&read_config(path)?, path)
     }
 
     /// Parses and checks configuration text; `file` names it in errors.
-    pub fn parse(text: &str, file: &Path) -> Result<Self, ConfigError> {
+    pub fn parse(text: &str, file: &Path) -> Result<Self, ServiceConfigError> {
         let config: ServiceConfig = toml::from_str(text).map_err(|e| {
             let (line, column, message) = toml_error(text, &e);
-            ConfigError::Syntax {
+            ServiceConfigError::Syntax {
                 file: file.into(),
                 line,
                 column,
                 message,
             }
         })?;
-        config.validate().map_err(|source| ConfigError::Invalid {
+        config.validate().map_err(|source| ServiceConfigError::Invalid {
             file: file.into(),
             source,
         })?;

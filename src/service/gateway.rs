@@ -19,14 +19,15 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
 use super::subject::{Gone, Outputs, SubjectTask};
-use super::{ServiceError, SubjectError, SubjectReport};
-use crate::clock::monotonic_ns;
+use super::{ServiceError, SubjectReport, SubjectTaskError};
 use crate::dynamics::Data;
 use crate::ipc::{
-    sweep_dead_nodes, GatewayPublisher, GatewaySubscriber, IpcError, IpcSettings, Origin, SOURCE_LOST_AFTER,
+    sweep_dead_nodes, GatewayPublisher, GatewaySubscriber, IpcError, IpcFrameError, IpcSettings,
+    IpcSetupError, Origin, SOURCE_LOST_AFTER,
 };
 use crate::model::Model;
 use crate::pipeline::PipelineConfig;
+use crate::support::clock::monotonic_ns;
 
 /// How often a worker looks for lost sources (and a stop request) while no frame comes.
 pub const LOST_CHECK: Duration = Duration::from_millis(50);
@@ -49,7 +50,7 @@ struct Batch {
 fn stage<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     (publisher, staged): &mut (GatewayPublisher<T>, Vec<T>),
     value: &T,
-) -> Result<(), IpcError> {
+) -> Result<(), IpcFrameError> {
     if staged.len() == staged.capacity() {
         publisher.send(staged)?;
         staged.clear();
@@ -60,14 +61,14 @@ fn stage<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
 
 fn flush<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     (publisher, staged): &mut (GatewayPublisher<T>, Vec<T>),
-) -> Result<(), IpcError> {
+) -> Result<(), IpcFrameError> {
     publisher.send(staged)?;
     staged.clear();
     Ok(())
 }
 
 impl Batch {
-    fn new(node: &Node<ipc::Service>, gateway: &str, subjects: usize) -> Result<Self, IpcError> {
+    fn new(node: &Node<ipc::Service>, gateway: &str, subjects: usize) -> Result<Self, IpcSetupError> {
         let n = subjects.max(1);
         Ok(Batch {
             frames: Box::default(),
@@ -98,7 +99,7 @@ impl Batch {
         })
     }
 
-    fn flush(&mut self) -> Result<(), IpcError> {
+    fn flush(&mut self) -> Result<(), IpcFrameError> {
         flush(&mut self.joints)?;
         flush(&mut self.loads)?;
         flush(&mut self.alerts)?;
@@ -113,20 +114,20 @@ impl Outputs for Batch {
         let (joints, loads) = &mut *self.frames;
         (joints, loads)
     }
-    fn publish_frames(&mut self) -> Result<(), IpcError> {
+    fn publish_frames(&mut self) -> Result<(), IpcFrameError> {
         stage(&mut self.joints, &self.frames.0)?;
         stage(&mut self.loads, &self.frames.1)
     }
-    fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError> {
+    fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcFrameError> {
         stage(&mut self.alerts, alert)
     }
-    fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError> {
+    fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcFrameError> {
         stage(&mut self.cumulative, cumulative)
     }
-    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError> {
+    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcFrameError> {
         stage(&mut self.scores, scores)
     }
-    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcError> {
+    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcFrameError> {
         stage(&mut self.lifts, lift)
     }
 }
@@ -202,7 +203,7 @@ impl Shard {
     }
 }
 
-fn failed(subject: u32, source: SubjectError) -> ServiceError {
+fn failed(subject: u32, source: SubjectTaskError) -> ServiceError {
     ServiceError::Subject { subject, source }
 }
 
@@ -233,11 +234,13 @@ pub fn serve_shard(
     };
     let node = settings
         .node(&format!("ergostream-run-{}-w{worker}", std::process::id()))
-        .map_err(setup)?;
-    let imu = GatewaySubscriber::<ImuFrame>::new(&node, Topic::Imu, gateway).map_err(setup)?;
-    let hand_load = GatewaySubscriber::<HandLoad>::new(&node, Topic::HandLoad, gateway).map_err(setup)?;
-    let control = GatewaySubscriber::<Control>::new(&node, Topic::Control, gateway).map_err(setup)?;
-    let mut out = Batch::new(&node, gateway, shard.len()).map_err(setup)?;
+        .map_err(|e| setup(e.into()))?;
+    let imu = GatewaySubscriber::<ImuFrame>::new(&node, Topic::Imu, gateway).map_err(|e| setup(e.into()))?;
+    let hand_load =
+        GatewaySubscriber::<HandLoad>::new(&node, Topic::HandLoad, gateway).map_err(|e| setup(e.into()))?;
+    let control =
+        GatewaySubscriber::<Control>::new(&node, Topic::Control, gateway).map_err(|e| setup(e.into()))?;
+    let mut out = Batch::new(&node, gateway, shard.len()).map_err(|e| setup(e.into()))?;
     let mut tasks: Vec<SubjectTask> = Vec::with_capacity(shard.len());
     for &(subject, config) in shard {
         let mut task =
@@ -261,11 +264,11 @@ pub fn serve_shard(
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| setup(IpcError::WaitSet(e)))?;
+        .map_err(|e| setup(IpcSetupError::WaitSet(e).into()))?;
     let attach = |l| {
         waitset
             .attach_notification(l)
-            .map_err(|e| setup(IpcError::Attach(e)))
+            .map_err(|e| setup(IpcSetupError::Attach(e).into()))
     };
     let guards = [
         attach(&imu.listener)?,
@@ -274,7 +277,7 @@ pub fn serve_shard(
     ];
     let tick = waitset
         .attach_interval(LOST_CHECK)
-        .map_err(|e| setup(IpcError::Attach(e)))?;
+        .map_err(|e| setup(IpcSetupError::Attach(e).into()))?;
     tracing::info!(gateway, worker, subjects = shard.len(), "worker serving");
     let mut failure = None;
     let mut on_wake = |id: WaitSetAttachmentId<ipc::Service>| {
@@ -310,7 +313,7 @@ pub fn serve_shard(
         return Err(e);
     }
     if let Err(e) = result {
-        return Err(setup(IpcError::Wait(e)));
+        return Err(setup(IpcFrameError::Wait(e).into()));
     }
     tracing::info!(gateway, worker, "worker stopped");
     Ok(s.tasks.into_iter().map(|t| t.report).collect())
@@ -342,7 +345,7 @@ fn wake(
     match woke {
         Woke::HandLoad => {
             hand_load.drain_events();
-            while let Some(slice) = hand_load.receive().map_err(ipc)? {
+            while let Some(slice) = hand_load.receive().map_err(|e| ipc(e.into()))? {
                 for h in slice.values() {
                     if let Some(i) = s.index.get(&h.subject_id) {
                         s.tasks[*i].hand_load(h);
@@ -352,7 +355,7 @@ fn wake(
         }
         Woke::Control => {
             control.drain_events();
-            while let Some(slice) = control.receive().map_err(ipc)? {
+            while let Some(slice) = control.receive().map_err(|e| ipc(e.into()))? {
                 for c in slice.values() {
                     if let Some(i) = s.index.get(&c.subject_id) {
                         s.tasks[*i].control(c);
@@ -364,7 +367,7 @@ fn wake(
         // the worker wait at most one tick.
         Woke::Imu | Woke::Tick => {
             let died = imu.drain_events();
-            while let Some(slice) = imu.receive().map_err(ipc)? {
+            while let Some(slice) = imu.receive().map_err(|e| ipc(e.into()))? {
                 let origin = Some(slice.origin());
                 let now_ns = monotonic_ns();
                 for frame in slice.values() {
@@ -382,7 +385,7 @@ fn wake(
                         .map_err(|e| failed(t.subject, e))?;
                 }
                 drop(slice);
-                out.flush().map_err(ipc)?;
+                out.flush().map_err(|e| ipc(e.into()))?;
             }
             if died {
                 s.died(out)?;
@@ -393,5 +396,5 @@ fn wake(
             }
         }
     }
-    out.flush().map_err(ipc)
+    out.flush().map_err(|e| ipc(e.into()))
 }

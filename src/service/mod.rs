@@ -11,10 +11,11 @@
 //! ([`SubjectPipeline::new_source`]).
 
 pub mod config;
+pub mod describe;
 pub mod gateway;
+pub mod messages;
 pub mod source;
 pub mod subject;
-pub mod wire;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -25,15 +26,16 @@ use ergostream_proto::{
 };
 use iceoryx2::prelude::{ipc, CallbackProgression, Node};
 
-pub use config::{ConfigError, InvalidConfig, ServiceConfig, SubjectConfig};
-pub use wire::{alert_event, fill_outputs};
+pub use config::{InvalidConfig, ServiceConfig, ServiceConfigError, SubjectConfig};
+pub use messages::{alert_event, fill_outputs};
 
-use crate::clock::monotonic_ns;
 use crate::dynamics::{Data, RneaError};
 use crate::ingest::{run_stream, StreamEvent};
-use crate::ipc::{IpcError, IpcSettings, StreamPublisher, StreamSubscriber};
+use crate::ipc::{IpcError, IpcFrameError, IpcSettings, IpcSetupError, StreamPublisher, StreamSubscriber};
 use crate::model::Model;
+use crate::pipeline::recording_run::Reason;
 use crate::pipeline::{PipelineConfig, PipelineError};
+use crate::support::clock::monotonic_ns;
 use subject::{Gone, Outputs, SubjectTask};
 
 /// What one subject's task saw, reported at exit.
@@ -41,7 +43,12 @@ use subject::{Gone, Outputs, SubjectTask};
 pub struct SubjectReport {
     pub subject: u32,
     pub received: u64,
+    /// Frames the checks of ingest refused, and per [`Reason`] (indexed `reason as usize`).
     pub rejected: u64,
+    pub rejected_by: [u64; Reason::ALL.len()],
+    /// Frames missing from the stream (sequence gaps), and the gaps.
+    pub lost: u64,
+    pub gaps: u64,
     pub outputs: u64,
     pub alerts: u64,
     /// Calibrations made (first, requested, and replacing an inherited one).
@@ -59,17 +66,19 @@ pub struct SubjectReport {
     pub second_publisher_frames: u64,
     /// Lifts scored by the NIOSH equation.
     pub lifts: u64,
+    /// Hand-load messages refused as implausible ([`ergostream_proto::plausible`]).
+    pub hand_loads_refused: u64,
 }
 
 /// Why one subject's task stopped.
 #[derive(Debug, thiserror::Error)]
-pub enum SubjectError {
+pub enum SubjectTaskError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error("setting up the pipeline")]
     Pipeline(#[from] PipelineError),
     #[error("setting up the pipeline")]
-    Wire(#[from] wire::WireError),
+    Wire(#[from] messages::WireError),
     #[error("Newton-Euler")]
     Dynamics(#[from] RneaError),
 }
@@ -79,11 +88,17 @@ pub enum SubjectError {
 pub enum ServiceError {
     #[error("configuration")]
     Config(#[from] InvalidConfig),
+    #[error(
+        "{what} is already served by another running service ({publishers} publishers of its loads): \
+         stop that one first, or allow a second service (`run --allow-second-service`, or \
+         `allow_second_service = true`), and every load and alert comes out twice"
+    )]
+    AlreadyServed { what: String, publishers: usize },
     #[error("subject {subject}")]
     Subject {
         subject: u32,
         #[source]
-        source: SubjectError,
+        source: SubjectTaskError,
     },
     #[error(transparent)]
     Ipc(#[from] IpcError),
@@ -128,20 +143,20 @@ impl Outputs for SubjectTopics {
         let (joints, loads) = &mut *self.frames;
         (joints, loads)
     }
-    fn publish_frames(&mut self) -> Result<(), IpcError> {
+    fn publish_frames(&mut self) -> Result<(), IpcFrameError> {
         self.joints.send(&self.frames.0)?;
         self.loads.send(&self.frames.1).map(drop)
     }
-    fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError> {
+    fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcFrameError> {
         self.alerts.send(alert).map(drop)
     }
-    fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError> {
+    fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcFrameError> {
         self.cumulative.send(cumulative).map(drop)
     }
-    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError> {
+    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcFrameError> {
         self.scores.send(scores).map(drop)
     }
-    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcError> {
+    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcFrameError> {
         self.lifts.send(lift).map(drop)
     }
 }
@@ -154,7 +169,7 @@ pub fn serve_subject(
     cumulative_period_s: f64,
     subject: u32,
     stop: &AtomicBool,
-) -> Result<SubjectReport, SubjectError> {
+) -> Result<SubjectReport, SubjectTaskError> {
     let node = settings.node(&format!("ergostream-run-{}-{subject}", std::process::id()))?;
     let imu = StreamSubscriber::<ImuFrame>::new(&node, Topic::Imu, subject)?;
     let hand_load = StreamSubscriber::<HandLoad>::new(&node, Topic::HandLoad, subject)?;
@@ -162,7 +177,7 @@ pub fn serve_subject(
     let mut out = SubjectTopics::new(&node, subject)?;
     let mut task = SubjectTask::new(model, config, cumulative_period_s, subject)?;
     let mut data = Data::new(model);
-    let end = run_stream(&node, &imu, Some(stop), |event| -> Result<_, SubjectError> {
+    let end = run_stream(&node, &imu, Some(stop), |event| -> Result<_, SubjectTaskError> {
         match event {
             StreamEvent::Frame(frame) | StreamEvent::History(frame) => {
                 // Side channels first: their messages are stamped in sensor time.
@@ -194,6 +209,33 @@ pub fn serve_subject(
 /// Starts one blocking task per subject (from a gateway: one per worker) and waits for
 /// them. `shutdown` resolving (a signal, a timer, a test's request) sets `stop`, and so
 /// does one task failing: the others stop at once and the first failure is returned.
+/// Refuses to serve what another running service serves: its loads have publishers.
+/// With `allow_second_service` it warns instead.
+fn refuse_second_service(settings: &IpcSettings, config: &ServiceConfig) -> Result<(), ServiceError> {
+    let node = settings.node(&format!("ergostream-run-check-{}", std::process::id()))?;
+    crate::ipc::sweep_dead_nodes(&node);
+    let served: Vec<(String, usize)> = match &config.gateway {
+        Some(g) => vec![(
+            format!("gateway `{g}`"),
+            crate::ipc::gateway_publishers::<LoadFrame>(&node, Topic::Loads, g)?,
+        )],
+        None => config
+            .subjects
+            .iter()
+            .map(|&s| Ok((format!("subject {s}"), crate::ipc::stream_publishers::<LoadFrame>(&node, Topic::Loads, s)?)))
+            .collect::<Result<_, IpcSetupError>>()?,
+    };
+    for (what, publishers) in served.into_iter().filter(|(_, n)| *n > 0) {
+        if !config.allow_second_service {
+            return Err(ServiceError::AlreadyServed { what, publishers });
+        }
+        tracing::warn!(
+            "{what} is already served by another running service ({publishers} publishers of its loads); serving it too, as allowed: every load and alert comes out twice"
+        );
+    }
+    Ok(())
+}
+
 pub async fn supervise(
     settings: IpcSettings,
     model: Arc<Model>,
@@ -216,6 +258,7 @@ pub async fn supervise(
         ..PipelineConfig::default()
     };
     let period = config.cumulative_period_s;
+    refuse_second_service(&settings, &config)?;
     match &config.gateway {
         Some(gateway) => {
             let workers = config.worker_count();
@@ -279,7 +322,7 @@ pub async fn supervise(
         if let Some(e) = failed {
             tracing::error!(
                 "{}; stopping the other subjects",
-                crate::describe::error_chain(&e)
+                crate::support::text::error_chain(&e)
             );
             stop.store(true, Ordering::Relaxed);
             first_error.get_or_insert(e);
@@ -292,3 +335,5 @@ pub async fn supervise(
         None => Ok(reports),
     }
 }
+
+crate::ipc::ipc_error_from!(SubjectTaskError, ServiceError);

@@ -6,17 +6,18 @@ use ergostream_proto::{
     AlertEvent, Control, CumulativeLoad, HandLoad, ImuFrame, JointFrame, LiftEvent, LoadFrame, ScoreFrame,
 };
 
+use super::messages::{alert_event, fill_outputs, lift_event, score_frame};
 use super::source::{NewSource, SourceTracker, SourceVerdict};
-use super::wire::{alert_event, fill_outputs, lift_event, score_frame};
-use super::{SubjectError, SubjectReport};
-use crate::describe::{describe_alert, describe_lift};
+use super::{SubjectReport, SubjectTaskError};
 use crate::dynamics::Data;
 use crate::ingest::FrameCheck;
-use crate::ipc::{IpcError, Origin};
+use crate::ipc::{IpcFrameError, Origin};
 use crate::model::Model;
 use crate::pipeline::calibrate::{LayoutSource, MissingSensor, SourceCheck, SourceDecision};
 use crate::pipeline::monitor::Phase;
+use crate::pipeline::recording_run::Reason;
 use crate::pipeline::{Outcome, PipelineConfig, SubjectPipeline};
+use crate::service::describe::{describe_alert, describe_lift};
 
 /// Where a subject's outputs go. The sink holds the joints and loads frames an output is
 /// written into (one pair for all the subjects it serves, so a subject's output is not
@@ -25,11 +26,11 @@ pub trait Outputs {
     /// The frames the next joints and loads are written into.
     fn frames(&mut self) -> (&mut JointFrame, &mut LoadFrame);
     /// Publishes the joints and loads written into [`Self::frames`].
-    fn publish_frames(&mut self) -> Result<(), IpcError>;
-    fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcError>;
-    fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcError>;
-    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcError>;
-    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcError>;
+    fn publish_frames(&mut self) -> Result<(), IpcFrameError>;
+    fn alert(&mut self, alert: &AlertEvent) -> Result<(), IpcFrameError>;
+    fn cumulative(&mut self, cumulative: &CumulativeLoad) -> Result<(), IpcFrameError>;
+    fn scores(&mut self, scores: &ScoreFrame) -> Result<(), IpcFrameError>;
+    fn lift(&mut self, lift: &LiftEvent) -> Result<(), IpcFrameError>;
 }
 
 /// An origin for the log.
@@ -72,9 +73,9 @@ impl SubjectTask {
         config: PipelineConfig,
         cumulative_period_s: f64,
         subject: u32,
-    ) -> Result<Self, SubjectError> {
+    ) -> Result<Self, SubjectTaskError> {
         let pipeline = SubjectPipeline::new(model, config)?;
-        super::wire::check_model(model)?;
+        super::messages::check_model(model)?;
         let layout = match config.layout {
             LayoutSource::Declared(l) => l.to_string(),
             LayoutSource::Detect => "detected from the first still window".into(),
@@ -108,7 +109,7 @@ impl SubjectTask {
     }
 
     /// The stream was lost or its publisher died.
-    pub fn gone(&mut self, how: Gone, out: &mut impl Outputs) -> Result<(), SubjectError> {
+    pub fn gone(&mut self, how: Gone, out: &mut impl Outputs) -> Result<(), SubjectTaskError> {
         let subject = self.subject;
         self.sources.gone();
         match how {
@@ -124,14 +125,14 @@ impl SubjectTask {
 
     /// A hand-load message (sensor time).
     pub fn hand_load(&mut self, h: &HandLoad) {
-        if h.kg.is_finite() && h.kg >= 0.0 {
-            self.pipeline.set_hand_load(h.timestamp_ns, h.kg);
-        } else {
-            tracing::warn!(
-                subject = self.subject,
-                kg = h.kg,
-                "hand load ignored: not a non-negative mass"
-            );
+        match ergostream_proto::plausible::check_hand_load(h.kg) {
+            Ok(()) => self.pipeline.set_hand_load(h.timestamp_ns, h.kg),
+            Err(e) => {
+                self.report.hand_loads_refused += 1;
+                if self.report.hand_loads_refused <= 5 || self.report.hand_loads_refused.is_multiple_of(100) {
+                    tracing::warn!(subject = self.subject, "hand load refused: {e}");
+                }
+            }
         }
     }
 
@@ -149,14 +150,14 @@ impl SubjectTask {
         }
     }
 
-    fn publish_alerts(&mut self, out: &mut impl Outputs) -> Result<(), SubjectError> {
+    fn publish_alerts(&mut self, out: &mut impl Outputs) -> Result<(), SubjectTaskError> {
         for a in self.pipeline.alerts() {
             let ev = alert_event(self.subject, a);
             self.report.alerts += 1;
             if a.phase == Phase::Start {
-                tracing::warn!(target: crate::describe::ALERT_LOG_TARGET, "{}", describe_alert(&ev));
+                tracing::warn!(target: crate::service::describe::ALERT_LOG_TARGET, "{}", describe_alert(&ev));
             } else {
-                tracing::info!(target: crate::describe::ALERT_LOG_TARGET, "{}", describe_alert(&ev));
+                tracing::info!(target: crate::service::describe::ALERT_LOG_TARGET, "{}", describe_alert(&ev));
             }
             out.alert(&ev)?;
         }
@@ -185,7 +186,7 @@ impl SubjectTask {
         now_ns: u64,
         data: &mut Data,
         out: &mut impl Outputs,
-    ) -> Result<(), SubjectError> {
+    ) -> Result<(), SubjectTaskError> {
         let subject = self.subject;
         self.report.received += 1;
         match self.sources.observe(origin, frame.sequence, now_ns) {
@@ -228,12 +229,28 @@ impl SubjectTask {
                 return Ok(());
             }
         }
+        let lost_before = self.check.counts.lost;
         if let Err(reason) = self.check.check(frame) {
             self.report.rejected += 1;
+            self.report.rejected_by[Reason::of(&reason) as usize] += 1;
             if self.report.rejected <= 5 || self.report.rejected.is_multiple_of(100) {
                 tracing::warn!(subject, sequence = frame.sequence, "frame skipped: {reason}");
             }
             return Ok(());
+        }
+        let lost = self.check.counts.lost - lost_before;
+        if lost > 0 {
+            self.report.lost += lost;
+            self.report.gaps += 1;
+            if self.report.gaps <= 5 || self.report.gaps.is_multiple_of(100) {
+                tracing::warn!(
+                    subject,
+                    sequence = frame.sequence,
+                    "{lost} frames lost before this one (a gap in the stream: the source dropped them or this service fell behind and its buffer overflowed); {} lost in {} gaps so far",
+                    self.report.lost,
+                    self.report.gaps
+                );
+            }
         }
         let outcome = self.pipeline.process(model, frame, data)?;
         if self.pipeline.missing_sensor() != self.missing_logged {

@@ -1,6 +1,7 @@
 //! Synthetic movements: key postures joined by minimum-jerk segments, with exact
 //! rates and accelerations, for the demo and for tests.
 
+pub mod publish;
 pub mod suit;
 pub mod tasks;
 

@@ -2,8 +2,11 @@
 #![allow(dead_code)]
 
 pub mod alloc;
+pub mod browser;
 pub mod procs;
 pub mod python;
+pub mod scenario;
+pub mod zenoh;
 
 use std::path::PathBuf;
 
@@ -94,8 +97,8 @@ pub fn world_bodies(model: &Model, data: &Data, state: &State) -> Vec<WorldBody>
 
 /// Writes `session`'s IMU frames alone (no hand loads, truth or annotations) to `path`:
 /// the motion as a recording of a suit gives it.
-pub fn write_motion_only(session: &ergostream::session::reader::Session, path: &std::path::Path) {
-    use ergostream::session::format::{Record, SessionWriter};
+pub fn write_motion_only(session: &ergostream::ergo::reader::Session, path: &std::path::Path) {
+    use ergostream::ergo::format::{Record, SessionWriter};
     let mut out = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut w = SessionWriter::new(&mut out, &session.header).unwrap();
     for f in &session.frames {

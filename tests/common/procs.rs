@@ -129,23 +129,29 @@ pub fn start_service(prefix: &Prefix, subject: u32) -> (Proc, Lines) {
 /// As [`start_service`], with `extra` arguments for `run`.
 pub fn start_service_with(prefix: &Prefix, subject: u32, extra: &[&str]) -> (Proc, Lines) {
     let id = subject.to_string();
-    let args: Vec<&str> = ["run", "--subject-id", &id]
-        .iter()
-        .chain(extra)
-        .copied()
-        .collect();
+    let args: Vec<&str> = ["--subject-id", &id].iter().chain(extra).copied().collect();
+    start_run(prefix, &args)
+}
+
+/// Starts `ergostream run args` and waits until it waits for the N-pose of every
+/// `--subject-id` in `args` (of one subject at least); returns the process and its log.
+pub fn start_run(prefix: &Prefix, args: &[&str]) -> (Proc, Lines) {
+    let subjects = args.iter().filter(|a| **a == "--subject-id").count().max(1);
+    let all: Vec<&str> = ["run"].iter().chain(args).copied().collect();
     let mut run = Proc(
-        ergostream(prefix, &args)
+        ergostream(prefix, &all)
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap(),
     );
     let log = collect(run.0.stderr.take().unwrap());
-    wait_for("the service to start", Duration::from_secs(20), || {
+    wait_for("the service to start", Duration::from_secs(30), || {
         log.lock()
             .unwrap()
             .iter()
-            .any(|l| l.contains("waiting for a still N-pose"))
+            .filter(|l| l.contains("waiting for a still N-pose"))
+            .count()
+            >= subjects
     });
     (run, log)
 }
@@ -166,4 +172,20 @@ pub fn start_bridge(prefix: &Prefix, args: &[&str]) -> (Proc, Lines, Lines, Sock
         addr.is_some()
     });
     (p, out, err, addr.unwrap())
+}
+
+/// Runs `ergostream args` (its output discarded) until it exits, within 30 s; whether it
+/// succeeded, and its standard error.
+pub fn output(prefix: &Prefix, args: &[&str]) -> (bool, String) {
+    let mut p = Proc(
+        ergostream(prefix, args)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let status = wait_exit(&mut p, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(p.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+    (status.success(), err)
 }

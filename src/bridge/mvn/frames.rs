@@ -193,9 +193,13 @@ pub struct Summary {
     pub out_of_order: u64,
     pub late: u64,
     pub counter_jumps: u64,
+    pub strays: u64,
     pub restarts: u64,
     /// Frames the IPC refused (set by the UDP loop).
     pub publish_errors: u64,
+    /// Frames dropped for values beyond the plausibility bounds
+    /// ([`ergostream_proto::plausible`]; set by the UDP loop).
+    pub implausible: u64,
     pub characters: Vec<CharacterSummary>,
 }
 
@@ -362,6 +366,15 @@ impl Bridge {
                     );
                 }
             }
+            Outcome::Stray { expected } => {
+                let strays = window.counts.strays;
+                if worth_logging(strays) {
+                    tracing::warn!(
+                        "datagram {n}: bytes 6-9 (sample counter): {} for character {character}, far ahead of {expected}, and the stream has not continued from it; dropped as a stray ({strays} so far)",
+                        h.sample_counter
+                    );
+                }
+            }
             Outcome::Restarted { from } => tracing::info!(
                 "datagram {n}: character {character} restarted at sample counter {} (expected {from}); the sequence goes on",
                 h.sample_counter
@@ -448,8 +461,10 @@ impl Bridge {
             out_of_order: sum(|c| c.out_of_order),
             late: sum(|c| c.late),
             counter_jumps: sum(|c| c.counter_jumps),
+            strays: sum(|c| c.strays),
             restarts: sum(|c| c.restarts),
             publish_errors: 0,
+            implausible: 0,
             characters,
         }
     }
@@ -458,7 +473,7 @@ impl Bridge {
     pub fn status_line(&self) -> String {
         let s = self.summary();
         format!(
-            "{} datagrams: {} samples published, {} lost ({} datagrams), {} garbage, {} duplicates, {} out of order, {} late, {} ignored; {} characters",
+            "{} datagrams: {} samples published, {} lost ({} datagrams), {} garbage, {} duplicates, {} out of order, {} late, {} strays, {} ignored; {} characters",
             s.datagrams,
             s.samples_published,
             s.samples_lost,
@@ -467,6 +482,7 @@ impl Bridge {
             s.duplicates,
             s.out_of_order,
             s.late,
+            s.strays,
             s.ignored_types + s.ignored_source + s.unmapped,
             s.characters.len()
         )

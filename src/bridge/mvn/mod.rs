@@ -37,8 +37,8 @@ use ergostream_proto::{ImuFrame, Topic};
 
 pub use frames::{Bridge, DataChoice, Subjects, Summary};
 
-use crate::clock::monotonic_ns;
-use crate::ipc::{IpcError, IpcSettings, StreamPublisher};
+use crate::ipc::{IpcError, IpcSettings, IpcSetupError, StreamPublisher};
+use crate::support::clock::monotonic_ns;
 
 /// MVN's default streaming address on this host.
 pub const DEFAULT_LISTEN: &str = "127.0.0.1:9763";
@@ -78,7 +78,7 @@ pub enum MvnError {
         character: u8,
         subject: u32,
         #[source]
-        source: IpcError,
+        source: IpcSetupError,
     },
     #[error(transparent)]
     Ipc(#[from] IpcError),
@@ -107,11 +107,26 @@ struct Publishers {
     node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     by_character: Vec<Option<StreamPublisher<ImuFrame>>>,
     errors: u64,
+    /// Frames dropped for values beyond the plausibility bounds.
+    implausible: u64,
 }
 
 impl Publishers {
     fn publish(&mut self, bridge: &mut Bridge) -> Result<(), MvnError> {
         for r in bridge.ready() {
+            if let Err(e) = ergostream_proto::plausible::check_frame(&r.frame) {
+                self.implausible += 1;
+                if self.implausible <= 5 || self.implausible.is_multiple_of(1000) {
+                    tracing::warn!(
+                        "character {} (subject {}), sample {}: {e}; frame dropped ({} so far)",
+                        r.character,
+                        r.subject,
+                        r.frame.sequence,
+                        self.implausible
+                    );
+                }
+                continue;
+            }
             let slot = &mut self.by_character[usize::from(r.character)];
             if slot.is_none() {
                 let p = StreamPublisher::new(&self.node, Topic::Imu, r.subject).map_err(|source| {
@@ -133,7 +148,7 @@ impl Publishers {
                 if let Err(e) = p.send(&r.frame) {
                     self.errors += 1;
                     if self.errors <= 5 || self.errors.is_multiple_of(1000) {
-                        tracing::warn!("{}", crate::describe::error_chain(&e));
+                        tracing::warn!("{}", crate::support::text::error_chain(&e));
                     }
                 }
             }
@@ -165,6 +180,7 @@ pub fn run(
         node,
         by_character: (0..256).map(|_| None).collect(),
         errors: 0,
+        implausible: 0,
     };
     let mut bridge = Bridge::new(&config.subjects, config.data);
     if !local.ip().is_loopback() {
@@ -221,5 +237,8 @@ pub fn run(
     publishers.publish(&mut bridge)?;
     let mut summary = bridge.summary();
     summary.publish_errors = publishers.errors;
+    summary.implausible = publishers.implausible;
     Ok(summary)
 }
+
+crate::ipc::ipc_error_from!(MvnError);

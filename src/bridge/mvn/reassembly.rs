@@ -35,6 +35,7 @@ use crate::model::mvn::site_of_segment;
 /// Slots of the ring: samples in progress or held, and the recent past (for telling
 /// duplicates and late datagrams apart).
 pub const RING: usize = 16;
+const RING_I64: i64 = RING as i64;
 /// A missing sample is given up once a datagram of the sample this many past it
 /// arrives.
 pub const REORDER_SAMPLES: u64 = 4;
@@ -49,6 +50,12 @@ pub const FAR_AHEAD: i64 = 100_000;
 pub const RESTART_SILENCE_NS: u64 = 1_000_000_000;
 /// Jumped datagrams in a row after which the character restarts there.
 pub const RESTART_AFTER: u32 = 8;
+/// Samples ahead of the expected one beyond which a sample is a stray until the stream
+/// continues from it: a gap this long is no reordering.
+pub const STRAY_AHEAD: i64 = 2 * RING_I64;
+/// Later samples, each within [`RING`] of the one before, that make a stray the
+/// stream's new position (a real jump: it costs these samples, counted as strays).
+pub const STRAY_CONFIRM: u32 = 3;
 
 /// One sample's values as gathered from its datagrams.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -134,6 +141,9 @@ pub struct WindowCounts {
     pub other_source: u64,
     /// Datagrams dropped because their sample counter jumped ([`FAR_BEHIND`], [`FAR_AHEAD`]).
     pub counter_jumps: u64,
+    /// Datagrams of samples far ahead ([`STRAY_AHEAD`]) that the stream did not
+    /// continue from (or not yet: [`STRAY_CONFIRM`]): dropped.
+    pub strays: u64,
     pub restarts: u64,
 }
 
@@ -147,6 +157,10 @@ pub enum Outcome {
     OtherSource,
     /// A sample counter far from the expected one: dropped.
     Jump {
+        expected: u32,
+    },
+    /// A sample far ahead of the stream, which has not continued from it: dropped.
+    Stray {
         expected: u32,
     },
     /// The datagram repeats a segment an earlier datagram of its sample gave.
@@ -175,6 +189,8 @@ pub struct Window {
     usual: u8,
     last_arrival_ns: u64,
     jumps_in_a_row: u32,
+    /// The newest sample counter of a stray run and the later samples seen in it.
+    stray: Option<(u32, u32)>,
     pub counts: WindowCounts,
 }
 
@@ -189,6 +205,7 @@ impl Default for Window {
             usual: 1,
             last_arrival_ns: 0,
             jumps_in_a_row: 0,
+            stray: None,
             counts: WindowCounts::default(),
         }
     }
@@ -218,9 +235,19 @@ impl Window {
         };
         let expected = base.wrapping_add(self.next as u32);
         let distance = i64::from(h.sample_counter.wrapping_sub(expected) as i32);
+        let silent = now_ns.saturating_sub(self.last_arrival_ns) >= RESTART_SILENCE_NS;
+        if (STRAY_AHEAD + 1..=FAR_AHEAD).contains(&distance) && !silent {
+            if self.stray_continues(h.sample_counter) {
+                self.stray = None;
+            } else {
+                self.counts.strays += 1;
+                return Outcome::Stray { expected };
+            }
+        } else if distance <= STRAY_AHEAD {
+            self.stray = None;
+        }
         if !(-FAR_BEHIND..=FAR_AHEAD).contains(&distance) {
             self.jumps_in_a_row += 1;
-            let silent = now_ns.saturating_sub(self.last_arrival_ns) >= RESTART_SILENCE_NS;
             if !silent && self.jumps_in_a_row < RESTART_AFTER {
                 self.counts.counter_jumps += 1;
                 return Outcome::Jump { expected };
@@ -245,6 +272,24 @@ impl Window {
             Outcome::Restarted { .. } => outcome,
             _ => taken,
         }
+    }
+
+    /// Whether a sample far ahead, at `counter`, continues a stray run long enough to be
+    /// the stream's new position; otherwise it starts or extends the run.
+    fn stray_continues(&mut self, counter: u32) -> bool {
+        let (newest, later) = match self.stray {
+            Some((newest, later)) => {
+                let step = i64::from(counter.wrapping_sub(newest) as i32);
+                match step {
+                    0 => (newest, later),
+                    1..=RING_I64 => (counter, later + 1),
+                    _ => (counter, 0),
+                }
+            }
+            None => (counter, 0),
+        };
+        self.stray = Some((newest, later));
+        later >= STRAY_CONFIRM
     }
 
     fn insert(

@@ -1,28 +1,37 @@
 //! Frames between hosts over Zenoh: `bridge zenoh` runs beside a host's services and
 //! forwards chosen topics both ways between its iceoryx2 services (a gateway's, or
-//! per-subject ones) and the Zenoh key expressions `ergostream/<site>/<subject>/<topic>`.
+//! per-subject ones) and the Zenoh key expressions
+//! `ergostream/<site>/<subject>/<topic>/<sender>` (the sender: the bridge's
+//! authenticated name; none for a bridge without one).
 //!
 //! - Export (iceoryx2 → Zenoh): one thread per topic waits on the local service and puts
 //!   each frame on its subject's key (one declared publisher per subject, congestion
 //!   control `Block`: a slow link holds the sender back instead of dropping), with the
-//!   encoding naming the type and `FORMAT_VERSION` ([`wire`]) and a per-key hop sequence.
+//!   encoding naming the type and `FORMAT_VERSION` ([`payload`]) and a per-key hop sequence.
 //!   Frames put while no remote subscriber matches a key are counted as undelivered.
 //! - Import (Zenoh → iceoryx2): one thread per topic takes the frames of every subject of
-//!   the site, refuses any whose type, format version, size or subject does not match
-//!   (logged with both names, never misread), counts gaps ([`gaps`]) and publishes them:
-//!   on a gateway, all frames waiting at once go out as one slice.
+//!   the site, refuses those whose sender may not publish their subject or topic
+//!   (`[[peers]]`, [`trust`]: counted per peer and subject, logged once per pair) and any
+//!   whose type, format version, size or subject does not match (logged with both
+//!   names, never misread), counts gaps ([`gaps`]) and publishes them: on a gateway, all
+//!   frames waiting at once go out as one slice.
 //! - A peer that goes away is reconnected to by Zenoh (connect endpoints are retried,
 //!   [`config::RETRY_INIT_MS`]); frames put meanwhile are the ones lost.
 //!
-//! Security ([`config`]): without user/password authentication (a users file) or mutual
-//! TLS the bridge listens on the loopback only.
+//! Security ([`config`], [`trust`]): without user/password authentication (a users file
+//! naming at least one peer) or mutual TLS the bridge listens on the loopback only;
+//! without its own credentials it connects on the loopback only; scouting is off unless
+//! asked for with credentials. Peers that connect and leave are logged (Zenoh gives no
+//! hook for the peers it refuses at the handshake: it logs them itself, at debug level,
+//! see docs/streaming.md).
 //!
 //! Zenoh copies every frame into its own buffer (one allocation per put and per
 //! received sample, inside Zenoh); the bridge's own path allocates nothing per frame.
 
 pub mod config;
 pub mod gaps;
-pub mod wire;
+pub mod payload;
+pub mod trust;
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -40,13 +49,15 @@ use ergostream_proto::{
 };
 use iceoryx2::prelude::*;
 
-pub use config::{ConfigError, Local, ZenohBridgeConfig};
+pub use config::{Local, ZenohBridgeConfig, ZenohConfigError};
+use ergostream_proto::Message;
 use gaps::{Arrival, Gaps, StreamCounts};
-use wire::{Refusal, Wire};
+use payload::Refusal;
+use trust::{ForbiddenFrames, Senders};
 
 use crate::ipc::{
-    GatewayPublisher, GatewaySubscriber, IpcError, IpcSettings, StreamPublisher, StreamSubscriber,
-    GATEWAY_MAX_SLICE,
+    GatewayPublisher, GatewaySubscriber, IpcError, IpcFrameError, IpcSettings, IpcSetupError,
+    StreamPublisher, StreamSubscriber, GATEWAY_MAX_SLICE,
 };
 
 /// How often the counters are logged.
@@ -58,6 +69,8 @@ const WAIT: Duration = Duration::from_millis(100);
 pub const IMPORT_QUEUE: usize = 16_384;
 /// Least time between two log lines about refused frames of one topic.
 const REFUSAL_LOG_EVERY: Duration = Duration::from_secs(10);
+/// How often the connected peers are looked at.
+const PEERS_EVERY: Duration = Duration::from_millis(500);
 
 /// Why the bridge stopped (refused frames never stop it).
 #[derive(Debug, thiserror::Error)]
@@ -106,8 +119,13 @@ pub struct ImportCounts {
     pub subjects: usize,
     #[serde(flatten)]
     pub counts: StreamCounts,
-    /// Frames refused (type, format version, size, subject or hop sequence).
+    /// Frames refused (type, format version, size, subject, key or hop sequence).
     pub refused: u64,
+    /// Frames refused because their sender may not publish their subject or topic
+    /// (`[[peers]]`).
+    pub forbidden: u64,
+    /// The same per peer and subject (the first [`trust::MAX_TRACKED`] pairs).
+    pub forbidden_frames: Vec<ForbiddenFrames>,
     /// Frames of subjects this host does not carry, dropped.
     pub ignored: u64,
 }
@@ -137,7 +155,7 @@ impl Shared<'_> {
         self.stop.load(Ordering::Relaxed) || self.failed.load(Ordering::Relaxed)
     }
 
-    fn node(&self, role: &str, topic: Topic) -> Result<Node<ipc::Service>, IpcError> {
+    fn node(&self, role: &str, topic: Topic) -> Result<Node<ipc::Service>, IpcSetupError> {
         self.settings.node(&format!(
             "ergostream-zenoh-{role}-{}-{}",
             topic.name(),
@@ -181,8 +199,12 @@ pub fn run(
             .iter()
             .map(|&t| (t, scope.spawn(move || guard(shared, import_topic(shared, t)))))
             .collect();
+        let watcher = scope.spawn(move || watch_peers(shared));
         while shared.ready.load(Ordering::Relaxed) < threads && !shared.stopping() {
             std::thread::sleep(Duration::from_millis(10));
+        }
+        for note in &config.notes {
+            tracing::warn!("{note}");
         }
         if !shared.stopping() {
             ready(&session.zid().to_string());
@@ -201,12 +223,44 @@ pub fn run(
                 .imported
                 .push(h.join().map_err(|_| ZenohBridgeError::Panicked(t.name()))??);
         }
+        watcher.join().map_err(|_| ZenohBridgeError::Panicked("peers"))?;
         Ok(summary)
     });
     if let Err(e) = session.close().wait() {
         tracing::warn!("closing the Zenoh session: {e}");
     }
     result
+}
+
+/// Logs every peer (or router) that connects and goes away, by Zenoh id, until the
+/// stop. Peers refused at the handshake never appear: Zenoh has no hook for them (its
+/// transport logs the reason at debug level) and its transport events, with the
+/// peer's user or certificate name, are behind its `unstable` feature; a peer's name
+/// shows with its first frame ([`trust::Senders`]).
+fn watch_peers(shared: &Shared<'_>) {
+    let mut known: Vec<String> = Vec::new();
+    while !shared.stopping() {
+        let info = shared.session.info();
+        let mut now: Vec<String> = info
+            .peers_zid()
+            .wait()
+            .chain(info.routers_zid().wait())
+            .map(|z| z.to_string())
+            .collect();
+        now.sort();
+        now.dedup();
+        for z in now.iter().filter(|z| !known.contains(z)) {
+            tracing::info!("Zenoh peer {z} connected ({} connected)", now.len());
+        }
+        for z in known.iter().filter(|z| !now.contains(z)) {
+            tracing::info!("Zenoh peer {z} went away ({} connected)", now.len());
+        }
+        known = now;
+        let until = Instant::now() + PEERS_EVERY;
+        while Instant::now() < until && !shared.stopping() {
+            std::thread::sleep(WAIT);
+        }
+    }
 }
 
 /// Marks the bridge failed when a thread ends with an error.
@@ -260,14 +314,14 @@ struct KeyPublisher {
 }
 
 /// The sending side of one topic: a publisher per subject, made at its first frame.
-struct Outgoing<'a, T: Wire> {
+struct Outgoing<'a, T: Message> {
     shared: &'a Shared<'a>,
     publishers: AHashMap<u32, KeyPublisher>,
     counts: ExportCounts,
     _type: std::marker::PhantomData<T>,
 }
 
-impl<'a, T: Wire> Outgoing<'a, T> {
+impl<'a, T: Message> Outgoing<'a, T> {
     fn new(shared: &'a Shared<'a>) -> Self {
         Outgoing {
             shared,
@@ -292,7 +346,7 @@ impl<'a, T: Wire> Outgoing<'a, T> {
                 .shared
                 .session
                 .declare_publisher(key.clone())
-                .encoding(wire::encoding::<T>())
+                .encoding(payload::encoding::<T>())
                 .congestion_control(CongestionControl::Block)
                 .allowed_destination(Locality::Remote)
                 .wait()
@@ -341,7 +395,7 @@ impl<'a, T: Wire> Outgoing<'a, T> {
         p.last_sequence = value.sequence().or(p.last_sequence);
         let undelivered = !p.matching.load(Ordering::Relaxed);
         p.publisher
-            .put(wire::as_bytes(value))
+            .put(payload::as_bytes(value))
             .attachment(p.hop.to_le_bytes())
             .wait()
             .map_err(|source| ZenohBridgeError::Put {
@@ -380,7 +434,7 @@ impl ExportStatus {
         }
     }
 
-    fn tick<T: Wire>(&mut self, out: &Outgoing<'_, T>) {
+    fn tick<T: Message>(&mut self, out: &Outgoing<'_, T>) {
         let unmatched = out.unmatched();
         if Some(unmatched) != self.unmatched {
             if unmatched > 0 {
@@ -413,20 +467,20 @@ impl ExportStatus {
     }
 }
 
-fn waitset() -> Result<WaitSet<ipc::Service>, IpcError> {
+fn waitset() -> Result<WaitSet<ipc::Service>, IpcSetupError> {
     WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(IpcError::WaitSet)
+        .map_err(IpcSetupError::WaitSet)
 }
 
-fn wait_once(ws: &WaitSet<ipc::Service>) -> Result<(), IpcError> {
+fn wait_once(ws: &WaitSet<ipc::Service>) -> Result<(), IpcFrameError> {
     ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, WAIT)
         .map(drop)
-        .map_err(IpcError::Wait)
+        .map_err(IpcFrameError::Wait)
 }
 
-fn export<T: Wire>(shared: &Shared<'_>) -> Result<ExportCounts, ZenohBridgeError> {
+fn export<T: Message>(shared: &Shared<'_>) -> Result<ExportCounts, ZenohBridgeError> {
     let node = shared.node("out", T::TOPIC)?;
     let ws = waitset()?;
     let mut out = Outgoing::<T>::new(shared);
@@ -434,7 +488,9 @@ fn export<T: Wire>(shared: &Shared<'_>) -> Result<ExportCounts, ZenohBridgeError
     match &shared.config.local {
         Local::Gateway { name, subjects } => {
             let sub = GatewaySubscriber::<T>::new(&node, T::TOPIC, name)?;
-            let _guard = ws.attach_notification(&sub.listener).map_err(IpcError::Attach)?;
+            let _guard = ws
+                .attach_notification(&sub.listener)
+                .map_err(IpcSetupError::Attach)?;
             for &s in subjects {
                 out.declare(s)?;
             }
@@ -460,7 +516,7 @@ fn export<T: Wire>(shared: &Shared<'_>) -> Result<ExportCounts, ZenohBridgeError
                 .iter()
                 .map(|s| ws.attach_notification(&s.listener))
                 .collect::<Result<Vec<_>, _>>()
-                .map_err(IpcError::Attach)?;
+                .map_err(IpcSetupError::Attach)?;
             for &s in subjects {
                 out.declare(s)?;
             }
@@ -481,7 +537,7 @@ fn export<T: Wire>(shared: &Shared<'_>) -> Result<ExportCounts, ZenohBridgeError
 }
 
 /// The local side of an imported topic.
-enum Sink<T: Wire> {
+enum Sink<T: Message> {
     Gateway {
         publisher: Box<GatewayPublisher<T>>,
         batch: Vec<T>,
@@ -490,8 +546,9 @@ enum Sink<T: Wire> {
 }
 
 /// The receiving side of one topic.
-struct Incoming<T: Wire> {
+struct Incoming<'a, T: Message> {
     encoding: ::zenoh::bytes::Encoding,
+    senders: Senders<'a>,
     gaps: Gaps,
     refused: u64,
     ignored: u64,
@@ -499,9 +556,17 @@ struct Incoming<T: Wire> {
     _type: std::marker::PhantomData<T>,
 }
 
-impl<T: Wire> Incoming<T> {
+impl<T: Message> Incoming<'_, T> {
     /// The frame `sample` carries, checked; logs gaps and refusals.
     fn accept(&mut self, sample: &Sample, local: &Local) -> Option<T> {
+        // Who sent it first: a frame its sender may not publish is not even read.
+        if let Ok(key) = payload::key_parts(sample.key_expr().as_str()) {
+            if let Some(subject) = key.subject {
+                if !self.senders.admit(key.sender, subject) {
+                    return None;
+                }
+            }
+        }
         match self.check(sample) {
             Ok((v, _)) if !local.carries(v.subject()) => {
                 self.ignored += 1;
@@ -548,10 +613,10 @@ impl<T: Wire> Incoming<T> {
     }
 
     fn check(&self, sample: &Sample) -> Result<(T, u64), Refusal> {
-        wire::check_encoding(sample.encoding(), &self.encoding)?;
-        let value = wire::from_bytes::<T>(&sample.payload().to_bytes())?;
-        let hop = wire::hop_sequence(sample.attachment().map(|a| a.to_bytes()).as_deref())?;
-        let key = wire::key_subject(sample.key_expr().as_str());
+        payload::check_encoding(sample.encoding(), &self.encoding)?;
+        let value = payload::from_bytes::<T>(&sample.payload().to_bytes())?;
+        let hop = payload::hop_sequence(sample.attachment().map(|a| a.to_bytes()).as_deref())?;
+        let key = payload::key_parts(sample.key_expr().as_str())?.subject;
         if key != Some(value.subject()) {
             return Err(Refusal::Subject {
                 key: key.unwrap_or(u32::MAX),
@@ -567,12 +632,14 @@ impl<T: Wire> Incoming<T> {
             subjects: self.gaps.subjects(),
             counts: self.gaps.total(),
             refused: self.refused,
+            forbidden: self.senders.forbidden(),
+            forbidden_frames: self.senders.forbidden_frames(),
             ignored: self.ignored,
         }
     }
 }
 
-fn import<T: Wire>(shared: &Shared<'_>) -> Result<ImportCounts, ZenohBridgeError> {
+fn import<T: Message>(shared: &Shared<'_>) -> Result<ImportCounts, ZenohBridgeError> {
     let node = shared.node("in", T::TOPIC)?;
     let key = shared.config.key_all(T::TOPIC);
     let subscriber = shared
@@ -600,7 +667,8 @@ fn import<T: Wire>(shared: &Shared<'_>) -> Result<ImportCounts, ZenohBridgeError
         ),
     };
     let mut incoming = Incoming::<T> {
-        encoding: wire::encoding::<T>(),
+        encoding: payload::encoding::<T>(),
+        senders: Senders::new(T::TOPIC, shared.config.grants.as_ref()),
         gaps: Gaps::default(),
         refused: 0,
         ignored: 0,
@@ -640,15 +708,19 @@ fn import<T: Wire>(shared: &Shared<'_>) -> Result<ImportCounts, ZenohBridgeError
             next_status += STATUS_EVERY;
             let c = incoming.counts();
             tracing::info!(
-                "{} in: {} subjects, {} frames, {} lost on the link, {} missing in the sequence, {} refused",
+                "{} in: {} subjects, {} frames, {} lost on the link, {} missing in the sequence, {} refused, \
+                 {} forbidden",
                 c.topic,
                 c.subjects,
                 c.counts.received,
                 c.counts.link_lost,
                 c.counts.sequence_lost,
-                c.refused
+                c.refused,
+                c.forbidden
             );
         }
     }
     Ok(incoming.counts())
 }
+
+crate::ipc::ipc_error_from!(ZenohBridgeError);

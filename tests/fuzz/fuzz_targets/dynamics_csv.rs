@@ -1,3 +1,3 @@
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ergostream::fuzz::dynamics_csv(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ergostream::tools::fuzz::dynamics_csv(data));

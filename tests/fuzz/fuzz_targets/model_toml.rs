@@ -1,3 +1,3 @@
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ergostream::fuzz::model_toml(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ergostream::tools::fuzz::model_toml(data));

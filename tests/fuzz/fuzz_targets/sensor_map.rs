@@ -1,3 +1,3 @@
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ergostream::fuzz::sensor_map(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ergostream::tools::fuzz::sensor_map(data));

@@ -1,0 +1,132 @@
+//! Movella DOT CSV exports: the file the DOT app writes per sensor; several files
+//! synchronised on their `SampleTimeFine` clock and read in lock-step by
+//! [`super::per_sensor`].
+//!
+//! Written from the Movella "DOT User Manual" (data export):
+//! - A preamble (`sep=,`, `DeviceTag:,<tag>` or `DeviceTag: <tag>`,
+//!   `FirmwareVersion:`, `AppVersion:`, `StartTime:`, a copyright line, a blank
+//!   line), read in any order with lines missing; the header row, which starts with
+//!   `PacketCounter`, is required.
+//! - Columns: `PacketCounter` (not read: the clock aligns), `SampleTimeFine` (µs, u32, wraps at 2^32 µs ≈ 71.6
+//!   min; steps of 8333 at 120 Hz), then the outputs chosen: `Quat_W, Quat_X, Quat_Y,
+//!   Quat_Z` (sensor → global, z up) or `Euler_X, Euler_Y, Euler_Z` (degrees; X roll,
+//!   Y pitch, Z yaw, R = Rz(Z)·Ry(Y)·Rx(X)), `FreeAcc_X..Z` (m/s², global, gravity
+//!   removed), `Acc_X..Z` (m/s², sensor frame, gravity included), `Gyr_X..Z` (the
+//!   manual's "angular velocity", deg/s in the export: converted to rad/s).
+//! - A file's sensor: its device tag, else its file stem (see `--map`).
+//!
+//! Alignment: the files share the clock after the app's synchronisation; frames are
+//! the points of a grid at the clock's mean step (over its first rows) from the
+//! earliest first sample; a sample within a quarter period of a point belongs to it,
+//! a point without a file's sample is that sensor's missing sample. The rate:
+//! `SampleTimeFine`'s ([`crate::interchange::rate::choose_rate`]), `--rate` overruling
+//! it within 5 %.
+
+use std::f64::consts::PI;
+use std::io::Read;
+
+use super::per_sensor::{layout, ColumnNames, Preamble, Vendor, MAX_PREAMBLE_LINES};
+use crate::interchange::{ImportError, TableError};
+use crate::support::files::{excerpt, LineReader};
+
+/// Movella DOT CSV export: comma-separated, `sep=,` / `DeviceTag` preamble; a
+/// microsecond `SampleTimeFine` clock per sensor (files aligned by their clocks),
+/// angular rates in deg/s.
+pub static VENDOR: Vendor = Vendor {
+    name: "movella-dot",
+    extension: "csv",
+    looks: "with a `sep=,` or `DeviceTag` preamble",
+    tick_s: 1e-6,
+    gyro_scale: PI / 180.0,
+    separator: ',',
+    columns: &COLUMNS,
+    counter_modulus: 1 << 32,
+    clock_modulus: 1 << 32,
+    aligns_by_counter: false,
+    looks_like,
+    read_preamble,
+};
+
+fn looks_like(head: &str) -> bool {
+    let mut lines = head
+        .lines()
+        .map(|l| l.trim_start_matches('\u{feff}').trim())
+        .take(16)
+        .peekable();
+    lines.peek().is_some_and(|l| l.starts_with("sep=")) || lines.any(|l| l.starts_with("DeviceTag"))
+}
+
+pub(crate) const COLUMNS: ColumnNames = ColumnNames {
+    counter: "PacketCounter",
+    clock: "SampleTimeFine",
+    quaternion: ["Quat_W", "Quat_X", "Quat_Y", "Quat_Z"],
+    euler: ["Euler_X", "Euler_Y", "Euler_Z"],
+    matrix: false,
+    acc: ["Acc_X", "Acc_Y", "Acc_Z"],
+    free_acc: ["FreeAcc_X", "FreeAcc_Y", "FreeAcc_Z"],
+    gyro: ["Gyr_X", "Gyr_Y", "Gyr_Z"],
+};
+
+/// Reads the preamble and the header row; the clock is required.
+fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Preamble, ImportError> {
+    let err = TableError::in_file(file);
+    let mut tag = None;
+    let mut count = 0;
+    while let Some((line, text)) = lines.next_line()? {
+        let t = text.trim();
+        count += 1;
+        if count > MAX_PREAMBLE_LINES {
+            return Err(err(
+                line,
+                "header",
+                format!("no `PacketCounter,…` header row in the first {MAX_PREAMBLE_LINES} lines"),
+            )
+            .into());
+        }
+        if let Some(sep) = t.strip_prefix("sep=") {
+            if sep.trim() != "," {
+                return Err(err(
+                    line,
+                    "sep",
+                    format!("`{}`: only comma-separated exports are read", excerpt(t)),
+                )
+                .into());
+            }
+            continue;
+        }
+        if let Some(v) = t.strip_prefix("DeviceTag") {
+            let v = v.trim_start().strip_prefix(':').unwrap_or(v);
+            let v = v.trim().trim_start_matches(',').trim_end_matches(',').trim();
+            if !v.is_empty() {
+                tag = Some(v.to_string());
+            }
+            continue;
+        }
+        if !t.starts_with("PacketCounter") {
+            continue;
+        }
+        let mut layout = layout(&VENDOR, text, line, file)?;
+        // The clock aligns the files; the packet counter is not read.
+        layout.counter = None;
+        if layout.clock.is_none() {
+            return Err(err(
+                line,
+                "SampleTimeFine",
+                "no such column: the files are synchronised on it".into(),
+            )
+            .into());
+        }
+        return Ok(Preamble {
+            rate: None,
+            tag,
+            header_line: line,
+            layout,
+        });
+    }
+    Err(err(
+        lines.line().max(1),
+        "header",
+        "the file ends before its `PacketCounter,…` header row".into(),
+    )
+    .into())
+}
