@@ -649,7 +649,7 @@ fn a_burst_of_garbage_does_not_stop_the_bridge() {
     // Random bytes can make a valid datagram of an ignored type (or, very rarely, of
     // type 23 with valid items); all the rest is garbage.
     assert_eq!(
-        n("garbage") + n("ignored_types") + n("counter_jumps") + n("unmapped"),
+        n("garbage") + n("ignored_types") + n("counter_jumps") + n("strays") + n("unmapped"),
         junk
     );
     assert_eq!(n("samples_published"), 150);
@@ -820,4 +820,95 @@ fn the_steady_state_does_not_allocate() {
     }
     assert_eq!(common::alloc::allocations() - before, 0);
     assert_eq!(published, 2000 - 38);
+}
+
+#[test]
+fn a_lone_sample_far_ahead_is_a_stray_and_the_stream_goes_on() {
+    let stream = Stream {
+        message_type: 23,
+        item_size: 44,
+        character: 0,
+        first_counter: 5000,
+    };
+    let mut bridge = Bridge::new(&Subjects::Offset(1), DataChoice::Auto);
+    let ms = 1_000_000;
+    for k in 0..10 {
+        feed(&mut bridge, &stream, k, k * 10 * ms);
+    }
+    // One sample 999 ahead (both its datagrams), then the real stream goes on.
+    feed(&mut bridge, &stream, 10 + 999, 101 * ms);
+    for k in 10..210 {
+        feed(&mut bridge, &stream, k, 105 * ms + k * 10 * ms);
+    }
+    let seqs: Vec<u64> = bridge.ready().map(|r| r.frame.sequence).collect();
+    assert_eq!(seqs, (0..210).collect::<Vec<_>>(), "every real sample published");
+    let s = bridge.summary();
+    assert_eq!((s.strays, s.late, s.samples_lost, s.counter_jumps), (2, 0, 0, 0));
+}
+
+#[test]
+fn a_stream_that_continues_from_far_ahead_is_taken_there() {
+    let stream = Stream {
+        message_type: 23,
+        item_size: 44,
+        character: 0,
+        first_counter: 70,
+    };
+    let mut bridge = Bridge::new(&Subjects::Offset(1), DataChoice::Auto);
+    let ms = 1_000_000;
+    for k in 0..10 {
+        feed(&mut bridge, &stream, k, k * 10 * ms);
+    }
+    // The sender's counter moves 500 on (a gap without silence) and stays there.
+    for k in 510..530 {
+        feed(&mut bridge, &stream, k, 100 * ms + (k - 510) * 10 * ms);
+    }
+    let seqs: Vec<u64> = bridge.ready().map(|r| r.frame.sequence).collect();
+    // The first samples there are strays until three later ones confirm the stream.
+    let confirm = u64::from(ergostream::bridge::mvn::reassembly::STRAY_CONFIRM);
+    let want: Vec<u64> = (0..10).chain(510 + confirm..530).collect();
+    assert_eq!(seqs, want);
+    let s = bridge.summary();
+    assert_eq!(s.strays, 2 * confirm, "both datagrams of each unconfirmed sample");
+    assert_eq!(s.late, 0);
+}
+
+#[test]
+fn the_bridge_drops_a_sample_beyond_the_plausibility_bounds() {
+    let prefix = Prefix::new("mvn_implausible");
+    let (bridge, out, err, addr) = start_bridge(&prefix, &["--subject", "4"]);
+    let rx = subscribe(&prefix, 4);
+    let stream = Stream {
+        message_type: 23,
+        item_size: 44,
+        character: 0,
+        first_counter: 0,
+    };
+    let socket = sender();
+    for k in 0..40u64 {
+        let mut d = stream.datagrams(k);
+        if k == 20 {
+            // The first item's free acceleration x (after its id and quaternion): 3e38.
+            let at = 24 + 4 + 16;
+            d[0][at..at + 4].copy_from_slice(&3e38f32.to_be_bytes());
+        }
+        for x in &d {
+            socket.send_to(x, addr).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    wait_for("the frames", Duration::from_secs(20), || {
+        rx.received.load(Ordering::Relaxed) >= 40
+    });
+    let summary = stop_bridge(bridge, &out, &err);
+    let frames = rx.finish();
+    let seqs: Vec<u64> = frames.iter().map(|(f, _)| f.sequence).collect();
+    assert_eq!(seqs, (0..40).filter(|&k| k != 20).collect::<Vec<_>>());
+    assert!(frames.iter().all(|(f, _)| f
+        .samples
+        .iter()
+        .all(|s| s.free_acc_world.iter().all(|a| a.abs() <= 2000.0))));
+    assert_eq!(summary["implausible"].as_u64(), Some(1), "{summary}");
+    let log = err.lock().unwrap().join("\n");
+    assert!(log.contains("free_acc_world: 3e38 is beyond ±2000"), "{log}");
 }

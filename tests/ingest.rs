@@ -87,3 +87,34 @@ fn a_restarted_source_starts_a_new_stream() {
     c.check(&frame(0, 100)).unwrap();
     assert_eq!(c.counts.restarts, 1);
 }
+
+#[test]
+fn values_no_sensor_produces_are_rejected_by_the_one_plausibility_rule() {
+    let mut c = FrameCheck::default();
+    c.check(&frame(0, 0)).unwrap();
+    // 3e38 m/s² is finite, so it passed the finiteness check before.
+    let mut f = frame(1, 10_000_000);
+    f.samples[0].free_acc_world = [3e38, 0.0, 0.0];
+    let e = c.check(&f).unwrap_err();
+    assert!(
+        matches!(e, Rejection::OutOfRange { sensor: 0, field: "free_acc_world", max, .. } if max == 2000.0),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("3e38"), "{e}");
+    let mut f = frame(2, 20_000_000);
+    f.samples[9].gyro_sensor = [0.0, -101.0, 0.0];
+    assert!(matches!(
+        c.check(&f),
+        Err(Rejection::OutOfRange {
+            sensor: 9,
+            field: "gyro_sensor",
+            ..
+        })
+    ));
+    // Just within the bounds: a valid frame, and the stream goes on.
+    let mut f = frame(3, 30_000_000);
+    f.samples[0].free_acc_world = [2000.0, -2000.0, 0.0];
+    f.samples[1].gyro_sensor = [100.0, 0.0, -100.0];
+    c.check(&f).unwrap();
+    assert_eq!((c.counts.accepted, c.counts.rejected), (2, 2));
+}
