@@ -148,7 +148,7 @@ fn bench(c: &mut Criterion) {
     let (mut v, mut r, mut a) = (vec![0.0; 38], vec![0.0; 38], vec![0.0; 38]);
     c.bench_function("savitzky_golay_38_channels", |b| {
         b.iter(|| {
-            f.push(black_box(&q0), &mut v, &mut r, &mut a);
+            f.process(black_box(&q0), &mut v, &mut r, &mut a);
             black_box(a[0])
         })
     });
@@ -163,7 +163,7 @@ fn bench(c: &mut Criterion) {
     .unwrap();
     c.bench_function("butterworth6_38_channels", |b| {
         b.iter(|| {
-            f.push(black_box(&q0), &mut v, &mut r, &mut a);
+            f.process(black_box(&q0), &mut v, &mut r, &mut a);
             black_box(a[0])
         })
     });

@@ -24,9 +24,17 @@ pub use ergostream_proto::plausible::UNIT_TOLERANCE;
 /// Why a frame was not passed on.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Rejection {
-    NonFinite { sensor: usize, field: &'static str },
-    NotUnit { sensor: usize, norm: f32 },
-    UnknownSensors { mask: u32 },
+    NonFinite {
+        sensor: usize,
+        field: &'static str,
+    },
+    NotUnit {
+        sensor: usize,
+        norm: f32,
+    },
+    UnknownSensors {
+        mask: u32,
+    },
     /// A component beyond the plausibility bound `max` ([`ergostream_proto::plausible`]).
     OutOfRange {
         sensor: usize,
@@ -34,9 +42,17 @@ pub enum Rejection {
         value: f32,
         max: f64,
     },
-    Duplicate { sequence: u64 },
-    OutOfOrder { last: u64, got: u64 },
-    TimeBackward { last_ns: u64, got_ns: u64 },
+    Duplicate {
+        sequence: u64,
+    },
+    OutOfOrder {
+        last: u64,
+        got: u64,
+    },
+    TimeBackward {
+        last_ns: u64,
+        got_ns: u64,
+    },
 }
 
 impl fmt::Display for Rejection {

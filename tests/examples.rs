@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
 
-use common::procs::{ergostream, spawn_collecting, start_service, wait_exit, wait_for, Prefix};
+use common::procs::{ergostream, wait_for, Prefix};
+use common::scenario::Scenario;
 
 fn example(name: &str) -> Command {
     // target/<profile>/deps/examples-<hash> → target/<profile>/examples/<name>
@@ -89,19 +90,18 @@ fn import_and_analyze_reads_an_opensense_table() {
 #[test]
 fn subscribe_loads_prints_a_replayed_subjects_loads() {
     let prefix = Prefix::new("ex_subscribe");
-    let (_service, _log) = start_service(&prefix, 1);
-    let (mut sub, out, err) = spawn_collecting(
+    let mut s = Scenario::run(&prefix, &["--subject-id", "1"]);
+    let sub = s.spawn(
         example("subscribe_loads")
             .args(["--subject", "1", "--count", "50", "--prefix", &prefix.0])
             .env("ERGOSTREAM_IPC_PREFIX", &prefix.0),
     );
     wait_for("the example to subscribe", Duration::from_secs(20), || {
-        err.lock().unwrap().iter().any(|l| l.contains("subscribed"))
+        s[sub].count("subscribed") > 0
     });
-    let (_replay, _, _) =
-        spawn_collecting(&mut ergostream(&prefix, &["replay"]).arg(session("squat-symmetric-close.ergo")));
-    assert!(wait_exit(&mut sub, Duration::from_secs(60)).success());
-    let lines = out.lock().unwrap().clone();
+    s.spawn(ergostream(&prefix, &["replay"]).arg(session("squat-symmetric-close.ergo")));
+    s[sub].wait_clean_exit(Duration::from_secs(60));
+    let lines = s[sub].lines();
     assert_eq!(lines.len(), 50, "{lines:?}");
     assert!(
         lines.iter().all(|l| l.contains("L5/S1") && l.ends_with(" N")),

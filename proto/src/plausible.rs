@@ -25,9 +25,17 @@ pub const UNIT_TOLERANCE: f32 = 1e-3;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Implausible {
     /// Bits for sensors that do not exist.
-    UnknownSensors { mask: u32 },
-    NonFinite { sensor: usize, field: &'static str },
-    NotUnit { sensor: usize, norm: f32 },
+    UnknownSensors {
+        mask: u32,
+    },
+    NonFinite {
+        sensor: usize,
+        field: &'static str,
+    },
+    NotUnit {
+        sensor: usize,
+        norm: f32,
+    },
     /// A component beyond its bound (`max`, in the field's unit).
     OutOfRange {
         sensor: usize,
@@ -47,7 +55,11 @@ pub struct ImplausibleHandLoad {
 
 impl fmt::Display for ImplausibleHandLoad {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "hand load {:e} kg is not a mass from 0 to {MAX_HAND_LOAD_KG} kg", self.kg)
+        write!(
+            f,
+            "hand load {:e} kg is not a mass from 0 to {MAX_HAND_LOAD_KG} kg",
+            self.kg
+        )
     }
 }
 
@@ -55,10 +67,16 @@ impl fmt::Display for Implausible {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let site = |s: usize| crate::SensorSite::ALL.get(s).map_or("?", |s| s.name());
         match *self {
-            Implausible::UnknownSensors { mask } => write!(f, "sensor mask {mask:#x} names sensors that do not exist"),
+            Implausible::UnknownSensors { mask } => {
+                write!(f, "sensor mask {mask:#x} names sensors that do not exist")
+            }
             Implausible::NonFinite { sensor, field } => write!(f, "{} {field}: not finite", site(sensor)),
             Implausible::NotUnit { sensor, norm } => {
-                write!(f, "{} orientation: norm {norm}, not 1 within {UNIT_TOLERANCE}", site(sensor))
+                write!(
+                    f,
+                    "{} orientation: norm {norm}, not 1 within {UNIT_TOLERANCE}",
+                    site(sensor)
+                )
             }
             Implausible::OutOfRange {
                 sensor,
@@ -106,7 +124,9 @@ pub fn check_sample(sensor: usize, s: &ImuSample) -> Result<(), Implausible> {
 /// Checks every present sample of a frame and its sensor mask.
 pub fn check_frame(frame: &ImuFrame) -> Result<(), Implausible> {
     if frame.valid_mask >> N_SENSORS != 0 {
-        return Err(Implausible::UnknownSensors { mask: frame.valid_mask });
+        return Err(Implausible::UnknownSensors {
+            mask: frame.valid_mask,
+        });
     }
     for (i, s) in frame.samples.iter().enumerate() {
         if frame.valid_mask & (1 << i) != 0 {
@@ -143,7 +163,14 @@ mod tests {
         s.free_acc_world[2] = 2000.0;
         assert_eq!(check_sample(0, &s), Ok(()));
         s.free_acc_world[2] = -2000.5;
-        assert!(matches!(check_sample(3, &s), Err(Implausible::OutOfRange { sensor: 3, field: "free_acc_world", .. })));
+        assert!(matches!(
+            check_sample(3, &s),
+            Err(Implausible::OutOfRange {
+                sensor: 3,
+                field: "free_acc_world",
+                ..
+            })
+        ));
         let mut s = sample();
         s.gyro_sensor[0] = 3e38;
         let e = check_sample(6, &s).unwrap_err();
@@ -163,14 +190,19 @@ mod tests {
 
     #[test]
     fn a_frame_is_checked_on_its_present_samples_only() {
-        let mut f = ImuFrame::default();
-        f.valid_mask = 1 << 2;
+        let mut f = ImuFrame {
+            valid_mask: 1 << 2,
+            ..Default::default()
+        };
         f.samples[2] = sample();
         f.samples[5].free_acc_world = [3e38, 0.0, 0.0];
         assert_eq!(check_frame(&f), Ok(()));
         f.valid_mask |= 1 << 5;
         assert!(check_frame(&f).is_err());
         f.valid_mask = 1 << N_SENSORS;
-        assert_eq!(check_frame(&f), Err(Implausible::UnknownSensors { mask: 1 << N_SENSORS }));
+        assert_eq!(
+            check_frame(&f),
+            Err(Implausible::UnknownSensors { mask: 1 << N_SENSORS })
+        );
     }
 }

@@ -9,8 +9,8 @@ use clap::{Args, ValueEnum};
 
 use super::{BodyArgs, IpcArgs};
 use ergostream::pipeline::heading::HeadingMode;
-use ergostream::pipeline::Root;
 use ergostream::pipeline::recording_run::Reason;
+use ergostream::pipeline::Root;
 use ergostream::service::config::LayoutValue;
 use ergostream::service::{supervise, ServiceConfig, SubjectReport};
 

@@ -60,12 +60,12 @@ impl Format {
             files.sort();
             return vendors
                 .into_iter()
-                .find(|(v, _)| files.iter().any(|p| looks(p, *v)))
+                .find(|(v, _)| files.iter().any(|p| looks(p, v)))
                 .map(|(_, f)| f);
         }
         vendors
             .into_iter()
-            .find(|(v, _)| looks(path, *v))
+            .find(|(v, _)| looks(path, v))
             .map(|(_, f)| f)
             .or_else(|| Format::of(path))
     }

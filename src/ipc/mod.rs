@@ -31,8 +31,8 @@ use iceoryx2::service::service_name::ServiceNameError;
 use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError};
 
 pub use gateway::{
-    gateway_publishers, GatewayPublisher, GatewaySubscriber, Slice, GATEWAY_BUFFER_SLICES, GATEWAY_MAX_PUBLISHERS,
-    GATEWAY_MAX_SLICE, GATEWAY_MAX_SUBSCRIBERS,
+    gateway_publishers, GatewayPublisher, GatewaySubscriber, Slice, GATEWAY_BUFFER_SLICES,
+    GATEWAY_MAX_PUBLISHERS, GATEWAY_MAX_SLICE, GATEWAY_MAX_SUBSCRIBERS,
 };
 
 /// Environment variable overriding the shared-memory name prefix.

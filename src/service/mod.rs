@@ -222,7 +222,12 @@ fn refuse_second_service(settings: &IpcSettings, config: &ServiceConfig) -> Resu
         None => config
             .subjects
             .iter()
-            .map(|&s| Ok((format!("subject {s}"), crate::ipc::stream_publishers::<LoadFrame>(&node, Topic::Loads, s)?)))
+            .map(|&s| {
+                Ok((
+                    format!("subject {s}"),
+                    crate::ipc::stream_publishers::<LoadFrame>(&node, Topic::Loads, s)?,
+                ))
+            })
             .collect::<Result<_, IpcSetupError>>()?,
     };
     for (what, publishers) in served.into_iter().filter(|(_, n)| *n > 0) {

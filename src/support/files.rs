@@ -626,9 +626,15 @@ mod tests {
 
     #[test]
     fn utf16_text_is_named_with_its_byte_order() {
-        let utf16le: Vec<u8> = "time,a\n0,1\n".encode_utf16().flat_map(|u| u.to_le_bytes()).collect();
+        let utf16le: Vec<u8> = "time,a\n0,1\n"
+            .encode_utf16()
+            .flat_map(|u| u.to_le_bytes())
+            .collect();
         let with_bom: Vec<u8> = [0xff, 0xfe].into_iter().chain(utf16le.iter().copied()).collect();
-        let be: Vec<u8> = "PacketCounter\tAcc_X\n".encode_utf16().flat_map(|u| u.to_be_bytes()).collect();
+        let be: Vec<u8> = "PacketCounter\tAcc_X\n"
+            .encode_utf16()
+            .flat_map(|u| u.to_be_bytes())
+            .collect();
         for (bytes, order) in [
             (&with_bom, "byte-order mark FF FE"),
             (&utf16le, "little-endian, no byte-order mark"),

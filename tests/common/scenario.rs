@@ -180,9 +180,14 @@ impl<'p> Scenario<'p> {
         self.add(&mut cmd, true)
     }
 
+    /// Any other process, in the background.
+    pub fn spawn(&mut self, cmd: &mut Command) -> Client {
+        self.add(cmd, false)
+    }
+
     /// `ergostream args` in the background: a source (`simulate`, `replay`).
     pub fn start(&mut self, args: &[&str]) -> Client {
-        self.add(&mut ergostream(self.prefix, args), false)
+        self.spawn(&mut ergostream(self.prefix, args))
     }
 
     /// `simulate` of `subject` standing in the N-pose for `frames` frames at twice real

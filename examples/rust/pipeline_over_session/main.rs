@@ -62,7 +62,6 @@ fn main() -> Result<(), Box<dyn Error>> {
     }
     run.finish(&model)?;
     take(&mut run, &mut out)?;
-    drop(take);
     writeln!(
         out,
         "{rows} output frames; peak L5/S1 extension {peak_nm:.1} N m; {}",

@@ -71,8 +71,11 @@ pub struct Vendor {
     /// Whether the first lines of a file (`head`, lossy text) look like this format.
     pub looks_like: fn(&str) -> bool,
     /// Reads the preamble and the header row.
-    pub(crate) read_preamble: fn(&mut LineReader<Box<dyn Read>>, &str) -> Result<Preamble, ImportError>,
+    pub(crate) read_preamble: ReadPreamble,
 }
+
+/// A vendor's reader of a file's preamble and header row (the file names errors).
+pub(crate) type ReadPreamble = fn(&mut LineReader<Box<dyn Read>>, &str) -> Result<Preamble, ImportError>;
 
 impl Vendor {
     pub fn name(&self) -> &'static str {
