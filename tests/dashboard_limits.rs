@@ -402,11 +402,17 @@ fn hold_connections() {
     let first: Ipv4Addr = std::env::var("DASHBOARD_HOLD_FROM").unwrap().parse().unwrap();
     let spread: u32 = std::env::var("DASHBOARD_HOLD_SPREAD").unwrap().parse().unwrap();
     let send = std::env::var("DASHBOARD_HOLD_SEND").unwrap_or_default();
+    let rate: f64 = std::env::var("DASHBOARD_HOLD_RATE").unwrap().parse().unwrap();
     raise_open_files();
     let mut held = Vec::with_capacity(count as usize);
     let mut failed = 0;
     let mut first_error = None;
+    let start = Instant::now();
     for i in 0..count {
+        let due = start + Duration::from_secs_f64(f64::from(i) / rate);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
         match connect_from(source(first, spread, i), to) {
             Ok(mut s) => {
                 if !send.is_empty() {
@@ -420,7 +426,11 @@ fn hold_connections() {
             }
         }
     }
-    println!("held {} failed {failed} {first_error:?}", held.len());
+    println!(
+        "held {} failed {failed} in {:.2} s {first_error:?}",
+        held.len(),
+        start.elapsed().as_secs_f64()
+    );
     std::io::stdout().flush().unwrap();
     let mut rest = Vec::new();
     let _ = std::io::stdin().read_to_end(&mut rest);
@@ -435,9 +445,11 @@ struct Holder {
 }
 
 impl Holder {
-    /// `count` connections to `to` from `spread` addresses from `from` (0: the
-    /// system's choice), each sent `send`.
-    fn start(to: SocketAddr, count: u32, from: Ipv4Addr, spread: u32, send: &str) -> Self {
+    /// `count` connections to `to`, `rate` a second, from `spread` addresses from
+    /// `from` (0: the system's choice), each sent `send`. (Loopback connects far faster
+    /// than a server accepts: unpaced, the system's accept queue overflows and the
+    /// client loses a second to each SYN retransmitted.)
+    fn start(to: SocketAddr, count: u32, rate: u32, from: Ipv4Addr, spread: u32, send: &str) -> Self {
         let mut cmd = Command::new(std::env::current_exe().unwrap());
         cmd.args([
             "hold_connections",
@@ -452,6 +464,7 @@ impl Holder {
         .env("DASHBOARD_HOLD_FROM", from.to_string())
         .env("DASHBOARD_HOLD_SPREAD", spread.to_string())
         .env("DASHBOARD_HOLD_SEND", send)
+        .env("DASHBOARD_HOLD_RATE", rate.to_string())
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::null());
@@ -463,8 +476,9 @@ impl Holder {
         }
     }
 
-    /// Waits until every connection is open (or failed); how many are held.
-    fn held(&self) -> u32 {
+    /// Waits until every connection is open (or failed); how many are held, in how
+    /// long.
+    fn held(&self) -> (u32, f64) {
         let mut line = None;
         wait_for("a holder's connections", Duration::from_secs(120), || {
             line = self
@@ -472,15 +486,14 @@ impl Holder {
                 .lock()
                 .unwrap()
                 .iter()
-                .find(|l| l.starts_with("held "))
-                .cloned();
+                .find_map(|l| l.find("held ").map(|at| l[at..].to_string()));
             line.is_some()
         });
         let line = line.unwrap();
         let words: Vec<&str> = line.split_whitespace().collect();
         let failed: u32 = words[3].parse().unwrap();
         assert_eq!(failed, 0, "every connection opens: {line}");
-        words[1].parse().unwrap()
+        (words[1].parse().unwrap(), words[5].parse().unwrap())
     }
 
     /// Lets the connections go and waits for the holder to end.
@@ -540,15 +553,20 @@ fn timed_page(addr: SocketAddr) -> (Reply, Duration) {
     (r, start.elapsed())
 }
 
-/// As [`timed_page`]; None if the page did not come (within 10 s).
-fn try_timed_page(addr: SocketAddr) -> Option<Duration> {
+/// As [`timed_page`]; why not if the page did not come (within 10 s).
+fn try_timed_page(addr: SocketAddr) -> Result<Duration, String> {
     let start = Instant::now();
-    let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(10)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
+    let at = |what: &str, e: std::io::Error| format!("{what} after {:?}: {e}", start.elapsed());
+    let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(10)).map_err(|e| at("connect", e))?;
+    s.set_read_timeout(Some(Duration::from_secs(10)))
+        .map_err(|e| at("socket", e))?;
     let req = format!("GET /?token={TOKEN} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
-    s.write_all(req.as_bytes()).ok()?;
-    let r = read_reply(&mut s).ok()?;
-    (r.status == 200).then(|| start.elapsed())
+    s.write_all(req.as_bytes()).map_err(|e| at("send", e))?;
+    let r = read_reply(&mut s).map_err(|e| at("reply", e))?;
+    match r.status {
+        200 => Ok(start.elapsed()),
+        other => Err(format!("status {other}: {}", r.body)),
+    }
 }
 
 #[test]
@@ -556,6 +574,8 @@ fn twenty_thousand_idle_and_500_half_sent_connections_leave_a_client_its_page_wi
     let limit = raise_open_files();
     // Each holder needs its connections as open files; the dashboard its cap.
     const PER_HOLDER: u32 = 10_000;
+    // Connections a second per holder (two at once).
+    const RATE: u32 = 4000;
     assert!(
         limit >= PER_HOLDER as u64 + 200,
         "the open-file limit ({limit}) must allow a holder its {PER_HOLDER} connections"
@@ -589,12 +609,15 @@ fn twenty_thousand_idle_and_500_half_sent_connections_leave_a_client_its_page_wi
     let flood_start = Instant::now();
     // 10 000 from 127.0.0.1 (as the client), 10 000 from 100 other addresses, then
     // 500 that stop in their request's head, from 50 more.
-    let idle_one = Holder::start(addr, PER_HOLDER, Ipv4Addr::LOCALHOST, 0, "");
-    let idle_many = Holder::start(addr, PER_HOLDER, Ipv4Addr::new(127, 0, 1, 1), 100, "");
-    let idle = idle_one.held() + idle_many.held();
+    let idle_one = Holder::start(addr, PER_HOLDER, RATE, Ipv4Addr::LOCALHOST, 0, "");
+    let idle_many = Holder::start(addr, PER_HOLDER, RATE, Ipv4Addr::new(127, 0, 1, 1), 100, "");
+    let (idle_a, idle_a_s) = idle_one.held();
+    let (idle_b, idle_b_s) = idle_many.held();
+    let idle = idle_a + idle_b;
     let half_sent = Holder::start(
         addr,
         500,
+        RATE,
         Ipv4Addr::new(127, 0, 2, 1),
         50,
         &format!(
@@ -602,7 +625,7 @@ fn twenty_thousand_idle_and_500_half_sent_connections_leave_a_client_its_page_wi
             "x".repeat(1000)
         ),
     );
-    let half = half_sent.held();
+    let (half, _) = half_sent.held();
     let flood_s = flood_start.elapsed().as_secs_f64();
     stop.store(true, Ordering::Relaxed);
     let during_flood = during_flood.join().expect("pages while the connections pile up");
@@ -659,17 +682,17 @@ fn twenty_thousand_idle_and_500_half_sent_connections_leave_a_client_its_page_wi
     let log_lines = log.lock().unwrap().clone();
     drop(p);
 
-    let flood_failed = during_flood.iter().filter(|t| t.is_none()).count();
+    let flood_failed: Vec<&String> = during_flood.iter().filter_map(|t| t.as_ref().err()).collect();
     let flood_worst = during_flood.iter().flatten().max().copied().unwrap_or_default();
     eprintln!(
-        "dashboard under {idle} idle + {half} half-sent connections (opened in {flood_s:.1} s; \
-         cap {cap}):\n  \
+        "dashboard under {idle} idle + {half} half-sent connections (opened in {flood_s:.1} s, \
+         the idle ones in {idle_a_s:.1} s and {idle_b_s:.1} s at {RATE}/s each; cap {cap}):\n  \
          open files: {files_before} before, {files_held} with all held, {files_after_deadline} \
          {deadline_wait_s:.1} s later (deadline {deadline_s} s), {files_after} after release\n  \
          RSS: {rss_before} KiB before, {rss_held} KiB with all held, {rss_after_deadline} KiB \
          after the deadline, {rss_after} KiB after release\n  \
          page: {first:?} before; {n} pages while they piled up, worst {flood_worst:?}, \
-         {flood_failed} failed; \
+         failed: {flood_failed:?}; \
          with all held {pages:?} (worst {worst:?}); after {last:?}\n  \
          WebSocket updates: {updates_held} by then, {updates_after} at the end, ended: {ws_ended}",
         cap = ConnectionLimits::default().max,
@@ -793,7 +816,15 @@ fn beyond_the_cap_waiting_connections_make_room_and_admitted_ones_are_kept() {
         .collect();
     std::thread::sleep(Duration::from_millis(300));
     let states: Vec<bool> = idle.iter_mut().map(is_closed).collect();
-    eprintln!("{:?}", states.iter().enumerate().filter(|(_, c)| !**c).map(|(i, _)| i).collect::<Vec<_>>());
+    eprintln!(
+        "{:?}",
+        states
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !**c)
+            .map(|(i, _)| i)
+            .collect::<Vec<_>>()
+    );
     let closed = states.iter().filter(|&&c| c).count();
     assert_eq!(closed, 89, "the oldest waiting connections made room");
     assert!(!is_closed(&mut idle[99]), "the newest is kept");
@@ -984,4 +1015,69 @@ fn a_token_file_other_users_can_read_is_warned_about() {
             );
         }
     }
+}
+
+/// `ergostream dashboard args` with an open-file limit of `files` (soft and hard).
+fn with_open_files(prefix: &Prefix, args: &[&str], files: u64) -> Command {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = ergostream(prefix, args);
+    // SAFETY: only setrlimit, async-signal-safe, between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            let lim = libc::rlimit {
+                rlim_cur: files,
+                rlim_max: files,
+            };
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd
+}
+
+#[test]
+fn a_low_open_file_limit_lowers_the_cap_and_says_so_or_is_refused() {
+    let prefix = Prefix::new("dlim_nofile");
+    let args = ["dashboard", "--listen", "127.0.0.1:0", "--subject-id", "1"];
+    let (p, _out, err) = spawn_collecting(&mut with_open_files(&prefix, &args, 400));
+    let mut addr = None;
+    wait_for("the dashboard to listen", Duration::from_secs(30), || {
+        addr = err.lock().unwrap().iter().find_map(|l| {
+            l.split("ergostream dashboard: http://")
+                .nth(1)
+                .and_then(|u| u.split('/').next())
+                .and_then(|a| a.parse::<SocketAddr>().ok())
+        });
+        addr.is_some()
+    });
+    assert_eq!(get(addr.unwrap(), "/", &[]).status, 200);
+    drop(p);
+    let lines = err.lock().unwrap().clone();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("--max-connections 1024") && l.contains("holding at most")),
+        "{lines:?}"
+    );
+
+    let mut refused = Proc(
+        with_open_files(&prefix, &args, 100)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let status = common::procs::wait_exit(&mut refused, Duration::from_secs(30));
+    let mut text = String::new();
+    refused
+        .0
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut text)
+        .unwrap();
+    assert!(!status.success(), "refused");
+    assert!(text.contains("RLIMIT_NOFILE") && text.contains("100"), "{text}");
 }

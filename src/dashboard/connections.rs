@@ -7,8 +7,9 @@
 //! for admitted ones, and at most [`ConnectionLimits::per_source`] of them may come
 //! from one address (IPv4) or /64 (IPv6). When a new connection finds no room, the
 //! oldest waiting connection of its source, or else the oldest waiting one of all, is
-//! closed to make room: a client that connects and sends its request at once is never
-//! kept out by connections that send nothing. Only when every slot is admitted is the
+//! closed to make room (passing over the few oldest whose request has arrived but not
+//! been read yet): a client that connects and sends its request at once is not kept
+//! out by connections that send nothing. Only when every slot is admitted is the
 //! new connection refused, at once (a 503 written if the socket takes it, then closed),
 //! so that no file is held for it.
 //!
@@ -18,6 +19,8 @@
 //! [`ConnectionLimits::max_head_bytes`]; an admitted connection is closed once it moved
 //! no byte for [`ConnectionLimits::idle_timeout`], and a request head it starts must be
 //! complete within `head_timeout`. WebSockets (admitted, upgraded) have no deadline.
+//! A waiting connection closed (to make room, past its deadline, or for too large a
+//! head) is reset rather than shut down: no TIME_WAIT state is left behind for it.
 //!
 //! After many connections end, freed memory is handed back to the system (glibc keeps
 //! it otherwise).
@@ -56,6 +59,8 @@ const CLOSING_SLACK: usize = 64;
 const OTHER_FILES: usize = 64;
 /// Connections gone since the most held that make the dashboard hand memory back.
 const TRIM_AFTER: usize = 64;
+/// Oldest waiting connections looked at for one whose request has not arrived.
+const CANDIDATES: usize = 16;
 /// At most one log line about making room per this interval.
 const WARN_EVERY: Duration = Duration::from_secs(10);
 
@@ -95,6 +100,18 @@ impl ConnectionLimits {
             head_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(60),
             max_head_bytes: 16 * 1024,
+        }
+    }
+
+    /// These limits for `max` connections (the room kept and per source scaled as in
+    /// [`ConnectionLimits::new`], the deadlines kept).
+    pub fn with_max(self, max: usize) -> Self {
+        let scaled = ConnectionLimits::new(max);
+        ConnectionLimits {
+            max,
+            reserved: scaled.reserved,
+            per_source: scaled.per_source,
+            ..self
         }
     }
 
@@ -184,6 +201,9 @@ struct Timing {
 pub(crate) struct Conn {
     id: u64,
     source: Source,
+    /// The socket, open as long as the slot is listed (its [`ConnIo`] leaves the list,
+    /// under the slots' lock, before it closes the socket); -1 if none.
+    fd: i32,
     /// WAITING, ADMITTED or CLOSED; changed under the slots' lock.
     class: AtomicU8,
     /// Set with CLOSED: the I/O ends at its next poll.
@@ -199,10 +219,11 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Conn {
-    fn new(id: u64, source: Source, now: Instant) -> Self {
+    fn new(id: u64, source: Source, fd: i32, now: Instant) -> Self {
         Conn {
             id,
             source,
+            fd,
             class: AtomicU8::new(WAITING),
             ended: AtomicBool::new(false),
             upgraded: AtomicBool::new(false),
@@ -233,6 +254,10 @@ impl Conn {
         if !w.as_ref().is_some_and(|old| old.will_wake(waker)) {
             *w = Some(waker.clone());
         }
+    }
+
+    fn waiting(&self) -> bool {
+        lock(&self.timing).phase == Phase::Waiting
     }
 
     /// When this connection is closed unless it makes progress; None: never.
@@ -332,6 +357,19 @@ impl Slots {
         }
     }
 
+    /// Of `ids` (oldest first), the first few: the oldest with no bytes waiting to be
+    /// read (a request that came, not read yet, is not closed), or else the oldest.
+    fn victim<'a>(&self, ids: impl Iterator<Item = &'a u64>) -> Option<u64> {
+        let mut first = None;
+        for &id in ids.take(CANDIDATES) {
+            first.get_or_insert(id);
+            if self.waiting.get(&id).is_none_or(|c| unread(c.fd) == 0) {
+                return Some(id);
+            }
+        }
+        first
+    }
+
     fn close_waiting(&mut self, id: u64) {
         if let Some(c) = self.waiting.get(&id).cloned() {
             self.forget_waiting(id, c.source);
@@ -386,7 +424,7 @@ impl Registry {
     }
 
     /// A slot for a new connection from `peer`, or None: refuse it.
-    fn take(&self, peer: SocketAddr) -> Option<Arc<Conn>> {
+    fn take(&self, peer: SocketAddr, fd: i32) -> Option<Arc<Conn>> {
         let l = &self.limits;
         let source = Source::of(peer.ip());
         let mut s = lock(&self.slots);
@@ -395,15 +433,15 @@ impl Registry {
             return None;
         }
         let room_before = s.made_room;
-        let oldest_of_source = s
+        let of_source = s
             .by_source
             .get(&source)
             .filter(|set| set.len() >= l.per_source)
-            .and_then(|set| set.first().copied());
-        if let Some(id) = oldest_of_source {
+            .and_then(|set| s.victim(set.iter()));
+        if let Some(id) = of_source {
             s.close_waiting(id);
         } else if s.waiting.len() >= l.waiting_max() || s.waiting.len() + s.admitted >= l.max {
-            match s.waiting.keys().next().copied() {
+            match s.victim(s.waiting.keys()) {
                 Some(id) => s.close_waiting(id),
                 None => {
                     s.refused += 1;
@@ -420,7 +458,7 @@ impl Registry {
         }
         let id = s.next;
         s.next += 1;
-        let conn = Arc::new(Conn::new(id, source, Instant::now()));
+        let conn = Arc::new(Conn::new(id, source, fd, Instant::now()));
         s.waiting.insert(id, conn.clone());
         s.by_source.entry(source).or_default().insert(id);
         s.held += 1;
@@ -481,7 +519,6 @@ impl Registry {
     /// Until fewer files are held than the cap and its slack.
     async fn wait_for_files(&self) {
         while self.crowded() {
-            eprintln!("TEMPDEBUG crowded");
             let released = self.room.notified();
             if !self.crowded() {
                 break;
@@ -569,6 +606,8 @@ pub struct ConnIo {
     handle: ConnHandle,
     timer: Pin<Box<Sleep>>,
     armed: Option<Instant>,
+    /// Set to end with a reset: no orderly shutdown first.
+    reset: bool,
 }
 
 impl std::fmt::Debug for ConnIo {
@@ -593,12 +632,25 @@ fn closed_to_make_room() -> io::Error {
 }
 
 impl ConnIo {
+    /// The connection ends with a reset when it is dropped (it leaves no TIME_WAIT).
+    fn reset(&mut self, e: io::Error) -> io::Error {
+        if !self.reset {
+            self.reset = true;
+            let _ = self.stream.set_zero_linger();
+        }
+        e
+    }
+
+    fn ended(&mut self) -> io::Error {
+        self.reset(closed_to_make_room())
+    }
+
     /// The I/O would block: wakes on the slot's deadline or when the slot is closed.
     fn wait<T>(&mut self, cx: &mut Context<'_>) -> Poll<io::Result<T>> {
         let conn = &self.handle.conn;
         conn.set_waker(cx.waker());
         if conn.ended() {
-            return Poll::Ready(Err(closed_to_make_room()));
+            return Poll::Ready(Err(self.ended()));
         }
         let Some((deadline, why)) = conn.deadline(&self.handle.registry.limits) else {
             return Poll::Pending;
@@ -608,7 +660,14 @@ impl ConnIo {
             self.armed = Some(deadline);
         }
         match self.timer.as_mut().poll(cx) {
-            Poll::Ready(()) => Poll::Ready(Err(io::Error::new(io::ErrorKind::TimedOut, why))),
+            Poll::Ready(()) => {
+                let e = io::Error::new(io::ErrorKind::TimedOut, why);
+                Poll::Ready(Err(if self.handle.conn.waiting() {
+                    self.reset(e)
+                } else {
+                    e
+                }))
+            }
             Poll::Pending => Poll::Pending,
         }
     }
@@ -637,13 +696,14 @@ impl AsyncRead for ConnIo {
             return Pin::new(&mut this.stream).poll_read(cx, buf);
         }
         if this.handle.conn.ended() {
-            return Poll::Ready(Err(closed_to_make_room()));
+            return Poll::Ready(Err(this.ended()));
         }
         let before = buf.filled().len();
         match Pin::new(&mut this.stream).poll_read(cx, buf) {
             Poll::Ready(Ok(())) => {
                 let n = buf.filled().len() - before;
-                Poll::Ready(this.handle.conn.on_read(n, &this.handle.registry.limits))
+                let r = this.handle.conn.on_read(n, &this.handle.registry.limits);
+                Poll::Ready(r.map_err(|e| this.reset(e)))
             }
             Poll::Ready(Err(e)) => Poll::Ready(Err(e)),
             Poll::Pending => this.wait(cx),
@@ -658,7 +718,7 @@ impl AsyncWrite for ConnIo {
             return Pin::new(&mut this.stream).poll_write(cx, data);
         }
         if this.handle.conn.ended() {
-            return Poll::Ready(Err(closed_to_make_room()));
+            return Poll::Ready(Err(this.ended()));
         }
         let r = Pin::new(&mut this.stream).poll_write(cx, data);
         this.wrote(r, cx)
@@ -674,7 +734,7 @@ impl AsyncWrite for ConnIo {
             return Pin::new(&mut this.stream).poll_write_vectored(cx, bufs);
         }
         if this.handle.conn.ended() {
-            return Poll::Ready(Err(closed_to_make_room()));
+            return Poll::Ready(Err(this.ended()));
         }
         let r = Pin::new(&mut this.stream).poll_write_vectored(cx, bufs);
         this.wrote(r, cx)
@@ -689,7 +749,11 @@ impl AsyncWrite for ConnIo {
     }
 
     fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.get_mut().stream).poll_shutdown(cx)
+        let this = self.get_mut();
+        if this.reset {
+            return Poll::Ready(Ok(()));
+        }
+        Pin::new(&mut this.stream).poll_shutdown(cx)
     }
 }
 
@@ -714,7 +778,7 @@ impl axum::serve::Listener for Limited {
         loop {
             self.registry.wait_for_files().await;
             match self.listener.accept().await {
-                Ok((stream, peer)) => match self.registry.take(peer) {
+                Ok((stream, peer)) => match self.registry.take(peer, raw_fd(&stream)) {
                     Some(conn) => {
                         let handle = ConnHandle {
                             conn,
@@ -726,6 +790,7 @@ impl axum::serve::Listener for Limited {
                             handle,
                             timer: Box::pin(tokio::time::sleep_until(far)),
                             armed: None,
+                            reset: false,
                         };
                         return (io, peer);
                     }
@@ -759,6 +824,30 @@ impl axum::serve::Listener for Limited {
     }
 }
 
+#[cfg(unix)]
+fn raw_fd(stream: &TcpStream) -> i32 {
+    std::os::fd::AsRawFd::as_raw_fd(stream)
+}
+
+#[cfg(not(unix))]
+fn raw_fd(_: &TcpStream) -> i32 {
+    -1
+}
+
+/// Bytes received on socket `fd` and not read yet (0 if unknown).
+fn unread(fd: i32) -> usize {
+    #[cfg(unix)]
+    if fd >= 0 {
+        let mut n: libc::c_int = 0;
+        // SAFETY: `fd` is an open socket (see `Conn::fd`); FIONREAD writes one int.
+        if unsafe { libc::ioctl(fd, libc::FIONREAD, &mut n) } == 0 {
+            return n.max(0) as usize;
+        }
+    }
+    let _ = fd;
+    0
+}
+
 /// Hands freed memory back to the system whenever many connections ended, until
 /// `stop` turns true.
 pub(crate) async fn hand_back_memory(registry: Arc<Registry>, mut stop: tokio::sync::watch::Receiver<bool>) {
@@ -786,48 +875,50 @@ fn trim() {
     }
 }
 
-/// Makes sure this process may hold `max` connections beside the files it has open:
-/// raises its soft open-file limit (RLIMIT_NOFILE) up to the hard one if needed.
-pub(crate) fn make_room_for(max: usize) -> Result<(), DashboardError> {
+/// How many of `max` connections this process may hold beside the files it has open:
+/// raises its soft open-file limit (RLIMIT_NOFILE) up to the hard one if needed; fewer
+/// than `max` if even the hard limit is too low (an error below [`MIN_CONNECTIONS`]).
+pub(crate) fn make_room_for(max: usize) -> Result<usize, DashboardError> {
     #[cfg(unix)]
     {
         let open = std::fs::read_dir("/proc/self/fd")
             .or_else(|_| std::fs::read_dir("/dev/fd"))
             .map(|d| d.count())
             .unwrap_or(OTHER_FILES);
-        let need = open + max + CLOSING_SLACK + OTHER_FILES;
+        let beside = open + CLOSING_SLACK + OTHER_FILES;
+        let need = beside + max;
         let mut lim = libc::rlimit {
             rlim_cur: 0,
             rlim_max: 0,
         };
         // SAFETY: getrlimit writes the struct it is given.
         if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
-            return Ok(());
+            return Ok(max);
         }
-        let need_r = need as libc::rlim_t;
-        if lim.rlim_cur >= need_r {
-            return Ok(());
+        let as_usize = |r: libc::rlim_t| usize::try_from(r).unwrap_or(usize::MAX);
+        if as_usize(lim.rlim_cur) >= need {
+            return Ok(max);
         }
-        if lim.rlim_max >= need_r {
-            let raised = libc::rlimit {
-                rlim_cur: need_r,
-                rlim_max: lim.rlim_max,
-            };
-            // SAFETY: setrlimit reads the struct it is given.
-            if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &raised) } == 0 {
-                return Ok(());
-            }
+        let target = need.min(as_usize(lim.rlim_max));
+        let raised = libc::rlimit {
+            rlim_cur: target as libc::rlim_t,
+            rlim_max: lim.rlim_max,
+        };
+        // SAFETY: setrlimit reads the struct it is given.
+        let limit = if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &raised) } == 0 {
+            target
+        } else {
+            as_usize(lim.rlim_cur)
+        };
+        let fits = limit.saturating_sub(beside).min(max);
+        if fits < MIN_CONNECTIONS {
+            return Err(DashboardError::OpenFiles { max, need, limit });
         }
-        Err(DashboardError::OpenFiles {
-            max,
-            need,
-            limit: lim.rlim_max.min(usize::MAX as libc::rlim_t) as usize,
-        })
+        Ok(fits)
     }
     #[cfg(not(unix))]
     {
-        let _ = max;
-        Ok(())
+        Ok(max)
     }
 }
 
@@ -857,15 +948,15 @@ mod tests {
     #[tokio::test]
     async fn a_full_source_gives_up_its_oldest_and_a_full_cap_the_oldest_of_all() {
         let r = Registry::new(limits(16)); // 12 waiting at most, 4 per source
-        let a: Vec<_> = (0..4).map(|_| r.take(peer("10.0.0.1")).unwrap()).collect();
-        let fifth = r.take(peer("10.0.0.1")).unwrap();
+        let a: Vec<_> = (0..4).map(|_| r.take(peer("10.0.0.1"), -1).unwrap()).collect();
+        let fifth = r.take(peer("10.0.0.1"), -1).unwrap();
         assert!(a[0].ended() && !a[1].ended(), "the source's oldest made room");
         assert_eq!(r.counts().waiting, 4);
         let others: Vec<_> = (0..8)
-            .map(|i| r.take(peer(&format!("10.0.1.{i}"))).unwrap())
+            .map(|i| r.take(peer(&format!("10.0.1.{i}")), -1).unwrap())
             .collect();
         assert_eq!(r.counts().waiting, 12);
-        let newest = r.take(peer("10.0.2.1")).unwrap();
+        let newest = r.take(peer("10.0.2.1"), -1).unwrap();
         assert!(a[1].ended(), "the oldest of all made room");
         assert!(!fifth.ended() && !others[0].ended() && !newest.ended());
         assert_eq!(r.counts().waiting, 12);
@@ -875,7 +966,7 @@ mod tests {
         }
         assert_eq!(r.counts().admitted, 8);
         for i in 0..20 {
-            r.take(peer(&format!("10.0.3.{i}"))).unwrap();
+            r.take(peer(&format!("10.0.3.{i}")), -1).unwrap();
         }
         assert!(others.iter().all(|c| !c.ended()));
         assert_eq!(r.counts().waiting + r.counts().admitted, 16);
@@ -885,18 +976,18 @@ mod tests {
     async fn when_every_slot_is_admitted_new_connections_are_refused() {
         let r = Registry::new(limits(8));
         let held: Vec<_> = (0..8)
-            .map(|i| r.take(peer(&format!("10.0.0.{i}"))).unwrap())
+            .map(|i| r.take(peer(&format!("10.0.0.{i}")), -1).unwrap())
             .collect();
         assert_eq!(r.counts().waiting, 6, "two slots kept for admitted connections");
         for c in held.iter().filter(|c| !c.ended()) {
             assert!(r.admit(c));
         }
         for i in 0..2 {
-            let c = r.take(peer(&format!("10.0.1.{i}"))).unwrap();
+            let c = r.take(peer(&format!("10.0.1.{i}")), -1).unwrap();
             assert!(r.admit(&c));
         }
         assert_eq!(r.counts().admitted, 8);
-        assert!(r.take(peer("10.0.2.1")).is_none());
+        assert!(r.take(peer("10.0.2.1"), -1).is_none());
         assert_eq!(r.counts().refused, 1);
     }
 

@@ -157,7 +157,8 @@ pub enum DashboardError {
     ConnectionLimits(&'static str),
     #[error(
         "--max-connections {max} needs {need} open files, but this process may open only {limit} \
-         (its hard RLIMIT_NOFILE): lower --max-connections or raise the limit (ulimit -Hn)"
+         (RLIMIT_NOFILE), too few for {min} connections: raise the limit (ulimit -n, ulimit -Hn)",
+        min = connections::MIN_CONNECTIONS
     )]
     OpenFiles { max: usize, need: usize, limit: usize },
     #[error("update rates must be 0.5 to 100 Hz")]
@@ -189,14 +190,28 @@ pub async fn serve(
     on_listening: impl FnOnce(SocketAddr),
 ) -> Result<(), DashboardError> {
     config.validate()?;
-    let listener = tokio::net::TcpListener::bind(config.listen)
-        .await
-        .map_err(|source| DashboardError::Listen {
-            addr: config.listen,
-            source,
-        })?;
+    let listener = bind(config.listen).map_err(|source| DashboardError::Listen {
+        addr: config.listen,
+        source,
+    })?;
     let addr = listener.local_addr().map_err(DashboardError::Serve)?;
     serve_on(listener, config, model, settings, shutdown, on_listening, addr).await
+}
+
+/// Connections the system queues for the dashboard to accept (it caps this at
+/// `net.core.somaxconn`): a burst of connections waits there, holding no file, rather
+/// than having its SYNs dropped (a client retries one only after a second).
+pub const LISTEN_BACKLOG: u32 = 4096;
+
+fn bind(addr: SocketAddr) -> std::io::Result<tokio::net::TcpListener> {
+    let socket = match addr {
+        SocketAddr::V4(_) => tokio::net::TcpSocket::new_v4()?,
+        SocketAddr::V6(_) => tokio::net::TcpSocket::new_v6()?,
+    };
+    #[cfg(unix)]
+    socket.set_reuseaddr(true)?;
+    socket.bind(addr)?;
+    socket.listen(LISTEN_BACKLOG)
 }
 
 /// Serves on `listener` until `shutdown` completes: opens the topics (an error if they
@@ -248,10 +263,21 @@ pub async fn serve_on(
         Err(_) => return Err(DashboardError::ReaderGone),
     }
     // The topics are open: the files they hold are counted.
-    if let Err(e) = connections::make_room_for(config.connections.max) {
-        stop.store(true, Ordering::Relaxed);
-        let _ = tokio::task::spawn_blocking(move || reader.join()).await;
-        return Err(e);
+    match connections::make_room_for(config.connections.max) {
+        Ok(fits) if fits < config.connections.max => {
+            tracing::warn!(
+                "--max-connections {}: the open-file limit (RLIMIT_NOFILE, hard) leaves room for {fits} \
+                 connections only; holding at most {fits} (raise the limit with ulimit -Hn)",
+                config.connections.max
+            );
+            config.connections = config.connections.with_max(fits);
+        }
+        Ok(_) => {}
+        Err(e) => {
+            stop.store(true, Ordering::Relaxed);
+            let _ = tokio::task::spawn_blocking(move || reader.join()).await;
+            return Err(e);
+        }
     }
     let registry = connections::Registry::new(config.connections);
     let clients = Arc::new(push::Clients::default());
