@@ -401,3 +401,114 @@ fn refused_peers_are_logged_at_the_listener() {
         "gw1's frames went through: {c}"
     );
 }
+
+/// Subjects bound to TLS certificates: a peer is known by its certificate's common
+/// name; one listed for other subjects is refused and counted, one not listed has its
+/// frames dropped by Zenoh, the listed one goes through.
+#[test]
+fn tls_peers_are_bound_by_their_certificates_common_name() {
+    let _one = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let certs = dir.path().join("certs");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/zenoh/make-certs.sh");
+    let status = std::process::Command::new("bash")
+        .arg(script)
+        .arg(&certs)
+        .args(["centre=127.0.0.1,localhost", "gw1", "gw2", "gw3"])
+        .status();
+    if !status.is_ok_and(|s| s.success()) {
+        eprintln!(
+            "tls_peers_are_bound_by_their_certificates_common_name: skipped: make-certs.sh (openssl) failed"
+        );
+        return;
+    }
+    let (pc, pg) = (Prefix::new("tlc"), Prefix::new("tlg"));
+    let file = session(dir.path(), &pc);
+    let endpoint = format!("tls/127.0.0.1:{}", free_port());
+    let tls = |host: &str| {
+        format!(
+            "[tls]\nroot_ca = \"{}\"\ncertificate = \"{}\"\nprivate_key = \"{}\"\n",
+            certs.join("ca.pem").display(),
+            certs.join(format!("{host}.pem")).display(),
+            certs.join(format!("{host}.key")).display()
+        )
+    };
+    let cfg = write(
+        dir.path(),
+        "centre.toml",
+        &format!(
+            "site = \"plant\"\nlisten = [\"{endpoint}\"]\nimport = [\"imu\"]\ngateway = \"centre\"\n{}\
+             [[peers]]\ncommon_name = \"gw1\"\nsubjects = [\"1-5\"]\n\
+             [[peers]]\ncommon_name = \"gw2\"\nsubjects = [\"11-15\"]\n",
+            tls("centre")
+        ),
+    );
+    let mut centre = Bridge::start(None, &pc, &cfg);
+    centre.wait_ready();
+    let control = Arc::new(ReaderControl::default());
+    let reader = read_centre(None, pc.0.clone(), "centre", control.clone());
+    wait_for("the reader", Duration::from_secs(10), || {
+        control.ready.load(Ordering::Relaxed)
+    });
+    let _replay = replay(None, &pg, &file, 1, 5, "gw1");
+    let gateway = |host: &str| {
+        write(
+            dir.path(),
+            &format!("{host}.toml"),
+            &format!(
+                "site = \"plant\"\nconnect = [\"{endpoint}\"]\nexport = [\"imu\"]\ngateway = \"gw1\"\n\
+                 subjects = [1, 2, 3, 4, 5]\n{}",
+                tls(host)
+            ),
+        )
+    };
+    let stream = |host: &str| {
+        let mut b = Bridge::start(None, &pg, &gateway(host));
+        b.wait_ready();
+        std::thread::sleep(Duration::from_secs(3));
+        let s = b.stop();
+        sum(&s, "exported", "frames") - sum(&s, "exported", "undelivered")
+    };
+    // gw3: the site's certificate, not in [[peers]]: dropped by Zenoh.
+    let unlisted = stream("gw3");
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        control.received.load(Ordering::Relaxed),
+        0,
+        "gw3's frames arrived"
+    );
+    // gw2: listed for subjects 11-15: refused and counted.
+    let other = stream("gw2");
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        control.received.load(Ordering::Relaxed),
+        0,
+        "gw2's frames arrived"
+    );
+    // gw1: listed for subjects 1-5: through.
+    let member = stream("gw1");
+    control.drain_and_stop(Duration::from_millis(500));
+    let r = reader.join().unwrap();
+    let log = centre.log();
+    let c = centre.stop();
+    let received: u64 = r.subjects.values().map(|s| s.received).sum();
+    println!(
+        "TLS peers: gw3 (not listed) put {unlisted}, gw2 (subjects 11-15) put {other}, {} forbidden; \
+         gw1 put {member}, {received} arrived",
+        sum(&c, "imported", "forbidden")
+    );
+    assert!(unlisted > 500 && other > 500 && member > 500, "each streamed");
+    assert_eq!(sum(&c, "imported", "forbidden"), other, "{c}");
+    assert_eq!(received, member, "gw1's frames and no other");
+    assert_eq!(
+        log.lines()
+            .filter(|l| l.contains("from peer `gw2`: it may publish subjects 11-15 only"))
+            .count(),
+        5,
+        "once per subject:\n{log}"
+    );
+    assert!(
+        !log.contains("peer `gw3`"),
+        "gw3 never reached the bridge:\n{log}"
+    );
+}

@@ -1272,6 +1272,43 @@ IQC9W0igHpEVLVbUbFmkdLPTQeuUj3sElah8PZTchM3+mQ==
     }
 
     #[test]
+    fn the_deploy_examples_are_taken() {
+        // Their secrets, stand-ins at the paths they name.
+        let etc = tempfile::tempdir().unwrap();
+        std::fs::create_dir(etc.path().join("tls")).unwrap();
+        for (name, text) in [
+            ("zenoh-users.txt", "floor1:one\nfloor2:two\n"),
+            ("zenoh-centre.password", "c\n"),
+            ("zenoh-floor1.password", "one\n"),
+            ("zenoh-floor2.password", "two\n"),
+            ("tls/ca.pem", "x"),
+            ("tls/centre.pem", CERT),
+            ("tls/centre.key", "x"),
+        ] {
+            std::fs::write(etc.path().join(name), text).unwrap();
+        }
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenoh");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                let text = std::fs::read_to_string(&p)
+                    .unwrap()
+                    .replace("/etc/ergostream/", &format!("{}/", etc.path().display()));
+                let f: ZenohBridgeFile =
+                    toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                let c =
+                    ZenohBridgeConfig::from_file(f, &dir).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                if !c.import.is_empty() && c.authenticated {
+                    assert!(c.grants.is_some(), "{}: subjects bound", p.display());
+                }
+                n += 1;
+            }
+        }
+        assert!(n >= 4, "{n} examples");
+    }
+
+    #[test]
     fn refusals() {
         let cases = [
             (

@@ -22,8 +22,8 @@
 //! naming at least one peer) or mutual TLS the bridge listens on the loopback only;
 //! without its own credentials it connects on the loopback only; scouting is off unless
 //! asked for with credentials. Peers that connect and leave are logged (Zenoh gives no
-//! hook for the peers it refuses at the handshake: it logs them itself, at debug level,
-//! see docs/streaming.md).
+//! hook for the peers it refuses at the handshake: it logs them itself, see
+//! docs/streaming.md, "Security").
 //!
 //! Zenoh copies every frame into its own buffer (one allocation per put and per
 //! received sample, inside Zenoh); the bridge's own path allocates nothing per frame.
@@ -233,8 +233,9 @@ pub fn run(
 }
 
 /// Logs every peer (or router) that connects and goes away, by Zenoh id, until the
-/// stop. Peers refused at the handshake never appear: Zenoh has no hook for them (its
-/// transport logs the reason at debug level) and its transport events, with the
+/// stop. Peers refused at the handshake never appear: Zenoh has no hook for them (it
+/// logs the reason itself, without the peer's address: user/password refusals at
+/// debug level, certificate refusals as warnings) and its transport events, with the
 /// peer's user or certificate name, are behind its `unstable` feature; a peer's name
 /// shows with its first frame ([`trust::Senders`]).
 fn watch_peers(shared: &Shared<'_>) {

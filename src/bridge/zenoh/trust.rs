@@ -84,9 +84,11 @@ impl PeerGrant {
             ProvenBy::CommonName => "certificate",
         };
         let topics: Vec<&str> = self.topics.iter().map(|t| t.name()).collect();
+        let one = matches!(self.subjects[..], [(a, b)] if a == b);
         format!(
-            "{} ({by}): subjects {} of {}",
+            "{} ({by}): {} {} of {}",
             self.name,
+            if one { "subject" } else { "subjects" },
             self.subjects_text(),
             topics.join(", ")
         )
