@@ -9,8 +9,9 @@ use std::net::{SocketAddr, TcpStream};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use common::dashboard::start;
 use common::procs::Prefix;
-use ergostream::dashboard::{serve_on, DashboardConfig, Subjects};
+use ergostream::dashboard::{DashboardConfig, Subjects};
 use ergostream::ipc::{IpcSettings, StreamSubscriber};
 use ergostream_proto::{Control, HandLoad, Topic};
 use futures_util::{SinkExt, StreamExt};
@@ -18,25 +19,6 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
 const TOKEN: &str = "a-long-enough-test-token";
-
-/// A dashboard serving in a thread of its own; stopped and joined when dropped.
-struct Dashboard {
-    addr: SocketAddr,
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
-    thread: Option<std::thread::JoinHandle<()>>,
-    _prefix: Arc<Prefix>,
-}
-
-impl Drop for Dashboard {
-    fn drop(&mut self) {
-        if let Some(s) = self.stop.take() {
-            let _ = s.send(());
-        }
-        if let Some(t) = self.thread.take() {
-            t.join().expect("the dashboard thread ends");
-        }
-    }
-}
 
 fn config(subjects: &[u32]) -> DashboardConfig {
     DashboardConfig::new(
@@ -48,47 +30,6 @@ fn config(subjects: &[u32]) -> DashboardConfig {
             default_limits: Default::default(),
         },
     )
-}
-
-fn start(prefix: Arc<Prefix>, config: DashboardConfig) -> Dashboard {
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let settings = IpcSettings::new(None, Some(&prefix.0)).unwrap();
-    let thread = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind(config.listen).await.unwrap();
-            let addr = listener.local_addr().unwrap();
-            let model = Arc::new(ergostream::model::Model::preset("paper").unwrap());
-            let shutdown = async move {
-                let _ = stop_rx.await;
-            };
-            serve_on(
-                listener,
-                config,
-                model,
-                settings,
-                shutdown,
-                |a| addr_tx.send(a).unwrap(),
-                addr,
-            )
-            .await
-            .expect("the dashboard serves");
-        });
-    });
-    let addr = addr_rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("the dashboard listens");
-    Dashboard {
-        addr,
-        stop: Some(stop_tx),
-        thread: Some(thread),
-        _prefix: prefix,
-    }
 }
 
 struct Reply {

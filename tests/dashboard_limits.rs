@@ -22,8 +22,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use common::dashboard::start;
 use common::procs::{ergostream, output, spawn_collecting, wait_for, Lines, Prefix, Proc};
-use ergostream::dashboard::{check_token, serve_on, ConnectionLimits, DashboardConfig, Subjects};
+use ergostream::dashboard::{check_token, ConnectionLimits, DashboardConfig, Subjects};
 use futures_util::{SinkExt, StreamExt};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
@@ -243,66 +244,6 @@ fn config(subjects: &[u32]) -> DashboardConfig {
             default_limits: Default::default(),
         },
     )
-}
-
-/// A dashboard serving in a thread of its own; stopped and joined when dropped.
-struct Dashboard {
-    addr: SocketAddr,
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
-    thread: Option<std::thread::JoinHandle<()>>,
-    _prefix: Prefix,
-}
-
-impl Drop for Dashboard {
-    fn drop(&mut self) {
-        if let Some(s) = self.stop.take() {
-            let _ = s.send(());
-        }
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-fn start(prefix: Prefix, config: DashboardConfig) -> Dashboard {
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let settings = ergostream::ipc::IpcSettings::new(None, Some(&prefix.0)).unwrap();
-    let thread = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind(config.listen).await.unwrap();
-            let addr = listener.local_addr().unwrap();
-            let model = Arc::new(ergostream::model::Model::preset("paper").unwrap());
-            let shutdown = async move {
-                let _ = stop_rx.await;
-            };
-            serve_on(
-                listener,
-                config,
-                model,
-                settings,
-                shutdown,
-                |a| addr_tx.send(a).unwrap(),
-                addr,
-            )
-            .await
-            .expect("the dashboard serves");
-        });
-    });
-    let addr = addr_rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("the dashboard listens");
-    Dashboard {
-        addr,
-        stop: Some(stop_tx),
-        thread: Some(thread),
-        _prefix: prefix,
-    }
 }
 
 /// A WebSocket client in a thread of its own: counts the updates it gets, says whether
@@ -731,7 +672,7 @@ fn idle_half_sent_and_oversized_requests_are_closed_after_their_deadlines_websoc
     c.token = Some(TOKEN.into());
     c.connections.head_timeout = Duration::from_secs(1);
     c.connections.idle_timeout = Duration::from_secs(2);
-    let d = start(Prefix::new("dlim_deadlines"), c);
+    let d = start(Arc::new(Prefix::new("dlim_deadlines")), c);
     let bearer = format!("Bearer {TOKEN}");
 
     // A WebSocket that says nothing for longer than every deadline.
@@ -794,7 +735,7 @@ fn beyond_the_cap_waiting_connections_make_room_and_admitted_ones_are_kept() {
     let mut c = config(&[1]);
     c.token = Some(TOKEN.into());
     c.connections = ConnectionLimits::new(16); // 4 kept for admitted, 4 waiting per source
-    let d = start(Prefix::new("dlim_cap"), c);
+    let d = start(Arc::new(Prefix::new("dlim_cap")), c);
     let bearer = format!("Bearer {TOKEN}");
     let admitted = |n: usize| -> Vec<TcpStream> {
         (0..n)
@@ -863,7 +804,7 @@ fn the_bearer_scheme_is_case_insensitive_and_every_allowed_character_survives_th
     let token = "Ab0._~+/=-Zz9._~+/=-";
     let mut c = config(&[1]);
     c.token = Some(token.into());
-    let d = start(Prefix::new("dlim_scheme"), c);
+    let d = start(Arc::new(Prefix::new("dlim_scheme")), c);
     for scheme in ["Bearer", "bearer", "BEARER", "bEaReR"] {
         let auth = format!("{scheme} {token}");
         let r = get(d.addr, "/api/subjects", &[("Authorization", &auth)]);

@@ -3,6 +3,7 @@
 
 pub mod alloc;
 pub mod browser;
+pub mod dashboard;
 pub mod procs;
 pub mod python;
 pub mod scenario;
