@@ -1,16 +1,17 @@
 //! ergostream: live IMU streaming and whole-body inverse dynamics for wearable-sensor
 //! ergonomics.
 //!
-//! Data flow: [`model`] (the body, built once) and [`sim`] (synthetic movements and
-//! the suit) → [`simulate`] (IMU frames over [`ipc`]) → [`ingest`] (frame checks) →
-//! [`pipeline`] (stages: calibration, joint angles, filters, [`dynamics`], L5/S1 loads,
-//! monitor) → [`service`] (topics out). [`session`] records, replays, imports and
-//! analyses sessions with the same pipeline; [`dashboard`] shows the service's topics
-//! live in a browser; [`evaluate`] runs simulator and pipeline
-//! against the truth; [`bridge`] brings vendor live streams (Xsens MVN) onto the
-//! services; [`batch`] is inverse dynamics over CSV; [`files`] is how every
-//! command writes its outputs and bounds its inputs. The command line is a client of
-//! this library, in the binary.
+//! Data flow: [`model`] (the body, built once) and [`sim`] (synthetic movements, the
+//! suit, IMU frames over [`ipc`]) → [`ingest`] (frame checks) → [`pipeline`] (stages:
+//! calibration, joint angles, filters, [`dynamics`], L5/S1 loads, monitor, [`scores`])
+//! → [`service`] (topics out). [`ergo`] records, replays and inspects `.ergo` sessions;
+//! [`interchange`] reads and writes other systems' recordings; [`analysis`] runs the
+//! same pipeline over a recording after the fact; [`dashboard`] shows the service's
+//! topics live in a browser; [`bridge`] brings vendor live streams (Xsens MVN) onto the
+//! services and our topics between hosts (Zenoh); [`tools`] runs the library against
+//! itself (evaluate, bench, fuzz); [`support`] is what every layer uses (the clock, the
+//! file rules). The layers, and which may import which: `ARCHITECTURE.md`. The command
+//! line is a client of this library, in the binary.
 //!
 //! # Names of frames and rotations
 //!

@@ -3,7 +3,7 @@
 //! `alerts.csv`, `lifts.csv` (per lift: peaks, and the NIOSH equation where the lift
 //! has a hand load), `scores.csv` (RULA and REBA), `action_levels.csv` (time at each
 //! action level), the OpenSim files `joints.mot` (the named angles, degrees) and
-//! `loads.sto` ([`super::opensim`]), the plots `l5s1.png` and `scores.png`
+//! `loads.sto` ([`crate::interchange::formats::opensim`]), the plots `l5s1.png` and `scores.png`
 //! ([`super::plot`]) and the HTML report `report.html` ([`super::report`]). Times count
 //! from the session's first frame, as `inspect`'s do.
 //!

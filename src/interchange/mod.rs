@@ -1,7 +1,7 @@
 //! Orientation tables exchanged with other systems: `import` and `export`.
 //!
-//! Two table formats: OpenSim OpenSense `.sto` ([`super::opensim`]) and CSV
-//! ([`super::orientation_csv`]). Both carry orientations; CSV may add angular rates
+//! Two table formats: OpenSim OpenSense `.sto` ([`formats::opensim`]) and CSV
+//! ([`formats::orientation_csv`]). Both carry orientations; CSV may add angular rates
 //! and free accelerations. Importing, a table's text (its byte-order mark skipped)
 //! has its columns matched to our sensors ([`map`] files, [`columns`]), each row's
 //! quaternions taken in its [`world`] convention ([`orientation`]), its rows numbered

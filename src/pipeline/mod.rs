@@ -18,8 +18,8 @@
 //! [`SubjectPipeline::new`]; [`SubjectPipeline::process`] allocates nothing and keeps
 //! only what the next frame needs: its Newton–Euler results go to a [`Data`] of the
 //! caller's, which a thread running many subjects shares among them), and
-//! [`offline::ZeroPhasePipeline`], over a recording with the zero-phase filter.
-//! [`recording`] runs either over a whole recording.
+//! [`zero_phase_run::ZeroPhasePipeline`], over a recording with the zero-phase filter.
+//! [`recording_run`] runs either over a whole recording.
 //!
 //! Names of frames and rotations: a rotation taking frame-b coordinates to frame a is
 //! `a_from_b` (`world_from_segment`); a vector is `<quantity>_in_<frame>`
