@@ -11,41 +11,15 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::procs::{wait_for, Prefix, Proc};
-use common::zenoh::{read_centre, replay, serial, session, sum, Bridge, ReaderControl, USERS};
+use common::zenoh::{
+    ip, read_centre, replay, serial, session, sum, Bridge, Namespaces, ReaderControl, USERS,
+};
 use ergostream::tools::bench::{cpu_of, LatencyHistogram};
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-/// Network namespaces removed (with their veth links) when dropped.
-struct Namespaces(Vec<String>);
-
-impl Drop for Namespaces {
-    fn drop(&mut self) {
-        for n in &self.0 {
-            let _ = ip(&["netns", "del", n]);
-        }
-    }
-}
 
 /// A centre and two gateways: `ns[0]` the centre, `ns[1]`, `ns[2]` the gateways; the
 /// centre is 10.`net`.1.1 towards the first and 10.`net`.2.1 towards the second.

@@ -25,34 +25,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::procs::{spawn_collecting, wait_exit, wait_for, Lines, Prefix, Proc};
-use common::zenoh::{ergostream_in, read_centre, replay, serial, session, sum, Bridge, ReaderControl};
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-/// Network namespaces removed (with their veth links) when dropped.
-struct Namespaces(Vec<String>);
-
-impl Drop for Namespaces {
-    fn drop(&mut self) {
-        for n in &self.0 {
-            let _ = ip(&["netns", "del", n]);
-        }
-    }
-}
+use common::zenoh::{
+    ergostream_in, ip, read_centre, replay, serial, session, sum, Bridge, Namespaces, ReaderControl,
+};
 
 /// A centre, `ns[0]`, and `n` other hosts `ns[1..=n]`, host `g` joined to the centre by
 /// a veth link: the centre is 10.`net`.`g`.1 on it, the host 10.`net`.`g`.2.

@@ -271,3 +271,31 @@ pub fn read_centre(
 }
 
 pub const USERS: &str = "gw1:gw1-secret\ngw2:gw2-secret\ncentre:centre-secret\n";
+
+/// Runs `ip args`; its error names the command and what `ip` printed.
+pub fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Network namespaces removed (with their veth links) when dropped.
+pub struct Namespaces(pub Vec<String>);
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        for n in &self.0 {
+            let _ = ip(&["netns", "del", n]);
+        }
+    }
+}
