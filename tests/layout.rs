@@ -188,6 +188,7 @@ fn an_opensense_lower_body_file_gives_leg_and_trunk_angles() {
         &mut reader,
         PipelineConfig::default(),
         Filtering::ZeroPhase,
+        None,
         |_| Ok(Rows::default()),
     )
     .unwrap();
@@ -800,6 +801,7 @@ fn samples_outside_the_layout_are_not_read() {
             &mut reader,
             PipelineConfig::default(),
             Filtering::Live,
+            None,
             |_| Ok(Rows::default()),
         )
         .unwrap();

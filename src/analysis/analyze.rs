@@ -29,7 +29,7 @@ use crate::ergo::format::{Record, SessionError, SessionReader};
 use crate::ergo::reader::mass_change;
 use crate::model::layout::SensorLayout;
 use crate::model::Model;
-use crate::pipeline::calibrate::LayoutSource;
+use crate::pipeline::calibrate::{Calibration, LayoutSource};
 use crate::pipeline::ergonomics::{Ergonomics, ErgonomicsError, LiftScore, ScoreSample, TimeAtLevel};
 use crate::pipeline::loads::{L5S1Outputs, MissingOutput, TruthLoads};
 use crate::pipeline::monitor::{Alert, Phase};
@@ -140,14 +140,17 @@ const TRUTH_BACKLOG: usize = 1 << 16;
 
 /// Analyses the session `reader` reads, made at `config.rate_hz` with the sensors its
 /// header declares (`config.layout` is not used): the live assembly, or zero-phase
-/// (`config.filter` then not used). Rows and alerts go to the sink `make_sink` makes,
-/// given the sensor time of the session's first IMU frame, when the first of them are
-/// ready: a session without output makes none.
+/// (`config.filter` then not used); calibrated by `given` from the first frame on, or
+/// without it at the first still N-pose as it comes ([`super::calibration`]). Rows and
+/// alerts go to the sink `make_sink` makes, given the sensor time of the session's
+/// first IMU frame, when the first of them are ready: a session without output makes
+/// none.
 pub fn analyze<R: Read, S: Sink>(
     model: &Model,
     reader: &mut SessionReader<R>,
     mut config: PipelineConfig,
     filtering: Filtering,
+    given: Option<Calibration>,
     make_sink: impl FnOnce(u64) -> Result<S, S::Error>,
 ) -> Result<Analysis<S>, AnalyzeError<S::Error>> {
     let setup = |e: PipelineError| AnalyzeError::Recording(RecordingError::Setup(e));
@@ -161,6 +164,9 @@ pub fn analyze<R: Read, S: Sink>(
     config.layout = LayoutSource::Declared(layout);
     let assumed_joints = assumed_joints(model, layout).map_err(setup)?;
     let mut run = RecordingRun::new(model, config, filtering)?;
+    if let Some(c) = given {
+        run.set_calibration(model, c);
+    }
     // The scores are taken from the rows, whichever assembly made them (the live
     // pipeline's own score alerts are left out for these).
     let mut ergonomics = Ergonomics::new(model, config.root, config.ergonomics, config.limits)?;
@@ -233,7 +239,7 @@ pub fn analyze<R: Read, S: Sink>(
                         run.hand_load(t_ns, kg);
                     }
                 }
-                Record::Annotation(_) | Record::Alert(_) => {}
+                Record::Annotation(_) | Record::Alert(_) | Record::NPose(_) => {}
             }
         }
         if last {

@@ -40,7 +40,7 @@ use crate::support::files::{check_outputs, Output, WriteError};
 use crate::support::table::TableWriter;
 
 /// The files an analysis writes into its folder (the plots and the report last).
-pub const FILES: [&str; 12] = [
+pub const FILES: [&str; 13] = [
     "angles.csv",
     "joints.csv",
     "loads.csv",
@@ -50,6 +50,7 @@ pub const FILES: [&str; 12] = [
     "lifts.csv",
     "scores.csv",
     "action_levels.csv",
+    "facts.csv",
     "l5s1.png",
     "scores.png",
     "report.html",
@@ -413,7 +414,15 @@ impl Files {
                 w.end_row()
             })?;
         }
+        let mut facts = Table::create(self.dir.join("facts.csv"), b',', "fact,value")?;
+        for (fact, value) in &late_facts {
+            facts.io(|w| {
+                w.quoted(fact).quoted(value);
+                w.end_row()
+            })?;
+        }
         let mut done = vec![
+            facts.close()?,
             self.angles_csv.close()?,
             self.joints.close()?,
             self.loads.close()?,

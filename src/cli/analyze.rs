@@ -10,8 +10,11 @@ use super::interchange::RecordingArgs;
 use super::run::{HeadingsArg, RootArg};
 use super::BodyArgs;
 use ergostream::analysis::analyze::{analyze, Filtering};
+use ergostream::analysis::calibration::{for_layout, stated, survey, GivenCalibration};
 use ergostream::analysis::outputs;
 use ergostream::ergo::format;
+use ergostream::ergo::format::StatedNPose;
+use ergostream::pipeline::calibrate::Calibration;
 use ergostream::pipeline::ergonomics::LiftScore;
 use ergostream::pipeline::recording_run::FrameScreen;
 use ergostream::pipeline::{PipelineConfig, Root};
@@ -44,6 +47,14 @@ pub struct AnalyzeArgs {
     /// `headings`).
     #[arg(long, value_enum)]
     pub headings: Option<HeadingsArg>,
+    /// The sensor-to-segment calibration: `n-pose` (the session's first still N-pose:
+    /// offline anywhere in it, every frame analysed; with `--live` as it comes),
+    /// `stated` (the N-pose the recording's own system calibrated with: MVNX), or
+    /// another session or recording of the same suit as worn (its first still N-pose;
+    /// `./stated` for a file of that name). Default: the session's N-pose, else the
+    /// stated one.
+    #[arg(long, value_name = "WHERE")]
+    pub calibration: Option<String>,
     /// No PNG plot.
     #[arg(long)]
     pub no_plot: bool,
@@ -145,9 +156,19 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     } else {
         Filtering::Live
     };
-    let mut a = analyze(&model, &mut reader, config, filtering, |t0| {
-        outputs::Writer::create(&out, &model, t0, plot)
-    })
+    let given = given_calibration(args, &model, session.path(), config, offline)?;
+    if let Some(g) = &given {
+        println!("calibration: {}", g.described);
+    }
+    let described = given.as_ref().map(|g| g.described.clone());
+    let mut a = analyze(
+        &model,
+        &mut reader,
+        config,
+        filtering,
+        given.map(|g| g.calibration),
+        |t0| outputs::Writer::create(&out, &model, t0, plot),
+    )
     .with_context(|| format!("analysing {}", args.file.display()))?;
     if let Some(d) = &a.damage {
         eprintln!("warning: {d}; analysed the records before it");
@@ -193,7 +214,8 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             );
         }
         bail!(
-            "{}: no output: no still N-pose of {} s to calibrate from (a session must start with one){}",
+            "{}: no output: no still N-pose of {} s to calibrate from, and no stated one: give \
+             --calibration OTHER, another session of the same suit as worn{}",
             args.file.display(),
             config.stillness.hold_s,
             rejections(&a.screen)
@@ -212,13 +234,14 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         ),
         (
             "calibration".to_string(),
-            match a.calibration {
-                Some((t, heading)) => format!(
-                    "from the still N-pose ending at {:.2} s; heading {:.1} deg",
+            match (described, a.calibration) {
+                (Some(d), _) => d,
+                (None, Some((t, heading))) => format!(
+                    "this session's still N-pose ending at {:.2} s, as it came; heading {:.1} deg",
                     secs(t),
                     heading.to_degrees()
                 ),
-                None => "none".into(),
+                (None, None) => "none".into(),
             },
         ),
         (
@@ -407,4 +430,97 @@ fn rejections(screen: &FrameScreen) -> String {
         Some(first) => format!("; {screen}; first: {first}"),
         None => String::new(),
     }
+}
+
+/// The calibration `--calibration` names (see [`AnalyzeArgs::calibration`]); `None`:
+/// the live pipeline's, at the first still N-pose as it comes.
+fn given_calibration(
+    args: &AnalyzeArgs,
+    model: &ergostream::model::Model,
+    session: &std::path::Path,
+    config: PipelineConfig,
+    offline: bool,
+) -> Result<Option<GivenCalibration>> {
+    let mut reader = format::open(session)?;
+    let layout = reader.header.layout()?;
+    let t0 = first_frame_ns(session)?;
+    let file = args.file.display().to_string();
+    let n_pose_here = |c: Calibration, whose: &str| GivenCalibration {
+        described: format!(
+            "{whose} still N-pose ending at {:.2} s; heading {:.1} deg",
+            c.timestamp_ns.saturating_sub(t0) as f64 * 1e-9,
+            c.heading_rad.to_degrees()
+        ),
+        calibration: c,
+    };
+    let stated_here = |n: &StatedNPose| -> Result<GivenCalibration> {
+        let c = stated(model, n, layout).with_context(|| format!("{file}: --calibration stated"))?;
+        Ok(GivenCalibration {
+            described: format!(
+                "the recording's own ({}); heading {:.1} deg",
+                n.source,
+                c.heading_rad.to_degrees()
+            ),
+            calibration: c,
+        })
+    };
+    let choice = args.calibration.as_deref();
+    let here = survey(model, &mut reader, layout, config);
+    match choice {
+        None | Some("n-pose") => match (here.n_pose, here.stated) {
+            (Some(_), _) if !offline => Ok(None),
+            (Some(c), _) => Ok(Some(n_pose_here(c, "this session's"))),
+            (None, Some(n)) if choice.is_none() => stated_here(&n).map(Some),
+            (None, _) => Ok(None),
+        },
+        Some("stated") => match &here.stated {
+            Some(n) => stated_here(n).map(Some),
+            None => bail!(
+                "{file}: --calibration stated: the recording states no N-pose (MVNX imports \
+                 carry MVN's)"
+            ),
+        },
+        Some(other) => {
+            let other_path = std::path::Path::new(other);
+            let lent = RecordingArgs::default().session(other_path, 1)?;
+            let mut r = format::open(lent.path())?;
+            let its_layout = r.header.layout()?;
+            let t0 = first_frame_ns(lent.path())?;
+            let found = survey(model, &mut r, its_layout, config);
+            let Some(c) = found.n_pose else {
+                bail!(
+                    "--calibration {other}: no still N-pose of {} s in it{}",
+                    config.stillness.hold_s,
+                    found
+                        .damage
+                        .map_or(String::new(), |d| format!(" (read up to: {d})"))
+                );
+            };
+            let c = for_layout(&c, layout).map_err(|s| {
+                anyhow::anyhow!(
+                    "--calibration {other}: its N-pose does not calibrate sensor `{}` of {file}'s layout",
+                    s.name()
+                )
+            })?;
+            Ok(Some(GivenCalibration {
+                described: format!(
+                    "the still N-pose of {other} ending at {:.2} s (its mountings; no gyroscope biases); heading {:.1} deg",
+                    c.timestamp_ns.saturating_sub(t0) as f64 * 1e-9,
+                    c.heading_rad.to_degrees()
+                ),
+                calibration: c,
+            }))
+        }
+    }
+}
+
+/// Sensor time of a session's first IMU frame, ns (0 without one).
+fn first_frame_ns(session: &std::path::Path) -> Result<u64> {
+    let mut r = format::open(session)?;
+    while let Some(record) = r.next_record() {
+        if let format::Record::Imu(f) = record? {
+            return Ok(f.timestamp_ns);
+        }
+    }
+    Ok(0)
 }

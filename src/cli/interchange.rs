@@ -56,7 +56,7 @@ impl From<WorldArg> for World {
 
 /// How to read a recording that is not a session file (`import`, and `analyze` or
 /// `replay` of such a recording).
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, Default, Args)]
 pub struct RecordingArgs {
     /// Format (default: from the contents: `//` lines or a `PacketCounter<tab>` header
     /// in `.txt` files: xsens-mt; `sep=,` or a `DeviceTag` line in `.csv` files:

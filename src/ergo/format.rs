@@ -9,7 +9,8 @@
 //! header_crc u32      CRC-32 (IEEE) of the encoded header
 //! records, each:
 //!   len      u32      bytes of kind + payload
-//!   kind     u8       1 IMU frame, 2 truth frame, 3 hand load, 4 annotation, 5 alert
+//!   kind     u8       1 IMU frame, 2 truth frame, 3 hand load, 4 annotation, 5 alert,
+//!                     6 stated N-pose
 //!   payload  ...      bincode 2 (standard config) of the record's value
 //!   crc      u32      CRC-32 of kind + payload
 //! ```
@@ -92,6 +93,19 @@ pub struct Annotation {
     pub text: String,
 }
 
+/// The still N-pose the recording's own system calibrated the suit with, as the
+/// sensors would have read it: per sensor (by [`SensorSite::name`](ergostream_proto::SensorSite::name)) its orientation,
+/// sensor → world (w, x, y, z; the session's world, z up). A session carries at most
+/// one; an import writes it before the first IMU frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatedNPose {
+    /// Sensor time the calibration stands for, ns (the first frame's).
+    pub timestamp_ns: u64,
+    /// Where it came from, for the outputs (`MVN: segment and sensor orientations`).
+    pub source: String,
+    pub sensors: Vec<(String, [f64; 4])>,
+}
+
 /// One record of a session.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Record {
@@ -100,6 +114,7 @@ pub enum Record {
     HandLoad(HandLoad),
     Annotation(Annotation),
     Alert(AlertEvent),
+    NPose(StatedNPose),
 }
 
 impl Record {
@@ -110,6 +125,7 @@ impl Record {
             Record::HandLoad(_) => 3,
             Record::Annotation(_) => 4,
             Record::Alert(_) => 5,
+            Record::NPose(_) => 6,
         }
     }
 }
@@ -161,6 +177,7 @@ pub fn encode_record(record: &Record, buf: &mut Vec<u8>) -> std::io::Result<()> 
         Record::HandLoad(h) => bincode::serde::encode_into_std_write(h, buf, config()),
         Record::Annotation(a) => bincode::serde::encode_into_std_write(a, buf, config()),
         Record::Alert(a) => bincode::serde::encode_into_std_write(a, buf, config()),
+        Record::NPose(n) => bincode::serde::encode_into_std_write(n, buf, config()),
     };
     encoded.map_err(|e| std::io::Error::other(format!("encoding a record: {e}")))?;
     let len = (buf.len() - 4) as u32;
@@ -377,6 +394,7 @@ fn decode(kind: u8, payload: &[u8]) -> Result<Record, String> {
         3 => Record::HandLoad(de(payload)?),
         4 => Record::Annotation(de(payload)?),
         5 => Record::Alert(de(payload)?),
+        6 => Record::NPose(de(payload)?),
         k => return Err(format!("unknown record kind {k}")),
     })
 }

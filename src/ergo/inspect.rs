@@ -6,7 +6,7 @@ use std::io::Read;
 
 use ergostream_proto::{AlertEvent, HandLoad, SensorSite, N_SENSORS};
 
-use super::format::{Annotation, Record, SessionError, SessionReader};
+use super::format::{Annotation, Record, SessionError, SessionReader, StatedNPose};
 use crate::model::layout::SensorLayout;
 use crate::pipeline::recording_run::{starts_stream, FrameScreen};
 
@@ -44,6 +44,8 @@ pub struct Summary {
     /// Annotations, and the first [`ANNOTATIONS_LISTED`].
     pub annotations: u64,
     pub first_annotations: Vec<Annotation>,
+    /// The N-pose the recording's own system calibrated with, if stated.
+    pub stated_n_pose: Option<StatedNPose>,
     /// Sequence of the last frame the checks accepted in the current stream.
     last_accepted: Option<u64>,
 }
@@ -96,6 +98,7 @@ impl Summary {
                     self.first_annotations.push(a.clone());
                 }
             }
+            Record::NPose(n) => self.stated_n_pose = Some(n.clone()),
         }
     }
 

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use ergostream_proto::{AlertEvent, HandLoad, ImuFrame, TruthFrame};
 
-use super::format::{open, Annotation, Header, Record, SessionError};
+use super::format::{open, Annotation, Header, Record, SessionError, StatedNPose};
 
 /// A session's header and records.
 #[derive(Debug)]
@@ -22,6 +22,8 @@ pub struct Session {
     pub hand_loads: Vec<HandLoad>,
     pub annotations: Vec<Annotation>,
     pub alerts: Vec<AlertEvent>,
+    /// The N-pose the recording's own system calibrated with, if it states one.
+    pub stated_n_pose: Option<StatedNPose>,
     /// Why reading stopped before the end of the file (a cut or corrupt record).
     pub damage: Option<SessionError>,
     order: Vec<Kind>,
@@ -59,6 +61,7 @@ pub fn read(path: &Path) -> Result<Session, SessionError> {
         hand_loads: Vec::new(),
         annotations: Vec::new(),
         alerts: Vec::new(),
+        stated_n_pose: None,
         damage: None,
         order: Vec::new(),
     };
@@ -83,6 +86,10 @@ pub fn read(path: &Path) -> Result<Session, SessionError> {
             Ok(Record::Alert(a)) => {
                 s.alerts.push(a);
                 Kind::Alert
+            }
+            Ok(Record::NPose(n)) => {
+                s.stated_n_pose = Some(n);
+                continue;
             }
             Err(e) => {
                 s.damage = Some(e);

@@ -183,6 +183,16 @@ impl Calibrator {
         self.count = 0;
     }
 
+    /// A calibration from elsewhere is in use (another recording's N-pose, the
+    /// recording system's own): no still window is awaited until [`Self::request`] or
+    /// [`Self::verify`].
+    pub fn given(&mut self) {
+        self.armed = false;
+        self.count = 0;
+        self.requested = false;
+        self.verifying = false;
+    }
+
     /// Frames of stillness collected so far.
     pub fn progress(&self) -> (usize, usize) {
         (self.count, self.frames_needed)
@@ -341,6 +351,26 @@ fn n_pose_mounts(
 }
 
 impl Calibration {
+    /// The calibration of a still N-pose in which the sensors of `layout` read
+    /// `world_from_sensor` (sensor → world, z up), as [`Calibrator`] makes it from a
+    /// still window, with no gyroscope biases; `neutral` from [`neutral_orientations`],
+    /// `timestamp_ns` the sensor time it stands for.
+    pub fn of_n_pose(
+        neutral: &[Matrix3<f64>; N_SENSORS],
+        world_from_sensor: &[Matrix3<f64>; N_SENSORS],
+        layout: SensorLayout,
+        timestamp_ns: u64,
+    ) -> Calibration {
+        let (heading_rad, mount) = n_pose_mounts(neutral, world_from_sensor, layout);
+        Calibration {
+            layout,
+            mount,
+            gyro_bias: [Vector3::zeros(); N_SENSORS],
+            heading_rad,
+            timestamp_ns,
+        }
+    }
+
     /// The calibration the same still N-pose gives when each sensor's orientation is
     /// turned by `turn_rad[i]` about world z first (`Rz(turn) world_from_sensor`): the
     /// subject's heading and the mountings follow; `neutral` from

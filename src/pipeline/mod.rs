@@ -294,7 +294,7 @@ fn root_flags(root: Root) -> u32 {
 }
 
 /// The calibration stage of `config`.
-fn calibration_stage(model: &Model, config: &PipelineConfig) -> Calibrator {
+pub(crate) fn calibration_stage(model: &Model, config: &PipelineConfig) -> Calibrator {
     Calibrator::new(
         model,
         config.stillness,
@@ -428,6 +428,27 @@ impl SubjectPipeline {
             .is_shared_with(&other.kinematics.solver.plan)
     }
 
+    /// Takes `calibration` (another recording's N-pose, the recording system's own) as
+    /// if its still N-pose had just ended: the next frame is output.
+    pub fn set_calibration(&mut self, model: &Model, calibration: Calibration) {
+        self.calibration = Some(calibration);
+        self.calibrator.given();
+        self.start_calibrated(model);
+    }
+
+    /// The stages set up for the calibration just taken, the kinematics at its N-pose.
+    fn start_calibrated(&mut self, model: &Model) {
+        let Some(c) = &self.calibration else { return };
+        self.kinematics.set_layout(model, c.layout, &mut self.raw);
+        self.headings.set_layout(model, c.layout);
+        self.headings.calibrated(c);
+        self.ergonomics
+            .set_assumed(model, &self.kinematics.assumed_joints(model));
+        self.kinematics
+            .start_at_n_pose(model, c.heading_rad, &mut self.raw);
+        self.last_sequence = None;
+    }
+
     /// Calibrate again at the next still N-pose (the current calibration stays in use
     /// until then).
     pub fn request_calibration(&mut self) {
@@ -526,15 +547,7 @@ impl SubjectPipeline {
         let outcome = match step {
             CalibrationStep::Waiting(n, need) => return Ok(Outcome::WaitingForNPose(n, need)),
             CalibrationStep::First { heading_rad } => {
-                if let Some(c) = &self.calibration {
-                    self.kinematics.set_layout(model, c.layout, &mut self.raw);
-                    self.headings.set_layout(model, c.layout);
-                    self.headings.calibrated(c);
-                }
-                self.ergonomics
-                    .set_assumed(model, &self.kinematics.assumed_joints(model));
-                self.kinematics.start_at_n_pose(model, heading_rad, &mut self.raw);
-                self.last_sequence = None;
+                self.start_calibrated(model);
                 return Ok(Outcome::Calibrated { heading_rad });
             }
             CalibrationStep::Kept => Outcome::Output,

@@ -287,6 +287,15 @@ impl RecordingRun {
         }
     }
 
+    /// Takes `calibration` before the first frame (see
+    /// [`SubjectPipeline::set_calibration`], [`ZeroPhasePipeline::set_calibration`]).
+    pub fn set_calibration(&mut self, model: &Model, calibration: crate::pipeline::calibrate::Calibration) {
+        match &mut self.assembly {
+            Assembly::Live { pipeline, .. } => pipeline.set_calibration(model, calibration),
+            Assembly::ZeroPhase { pipeline, .. } => pipeline.set_calibration(model, calibration),
+        }
+    }
+
     /// A hand-load change (sensor time ns, kg) as recorded; changes come in time order.
     pub fn hand_load(&mut self, t_ns: u64, kg: f64) {
         match &mut self.assembly {

@@ -100,6 +100,24 @@ impl ZeroPhasePipeline {
         })
     }
 
+    /// Takes `calibration` (found anywhere in the recording, another recording's, the
+    /// recording system's own) before the first frame: every frame is output.
+    pub fn set_calibration(&mut self, model: &Model, calibration: Calibration) {
+        self.calibration = Some(calibration);
+        self.calibrator.given();
+        self.start_calibrated(model);
+    }
+
+    /// The stages set up for the calibration just taken, the kinematics at its N-pose.
+    fn start_calibrated(&mut self, model: &Model) {
+        let Some(c) = &self.calibration else { return };
+        self.kinematics.set_layout(model, c.layout, &mut self.raw);
+        self.headings.set_layout(model, c.layout);
+        self.headings.calibrated(c);
+        self.kinematics
+            .start_at_n_pose(model, c.heading_rad, &mut self.raw);
+    }
+
     /// Samples a window keeps from its cut ends, and samples it outputs.
     pub fn window(&self) -> (usize, usize) {
         (self.margin, self.core)
@@ -127,12 +145,7 @@ impl ZeroPhasePipeline {
         let outcome = match step {
             CalibrationStep::Waiting(n, need) => return Ok(Outcome::WaitingForNPose(n, need)),
             CalibrationStep::First { heading_rad } => {
-                if let Some(c) = &self.calibration {
-                    self.kinematics.set_layout(model, c.layout, &mut self.raw);
-                    self.headings.set_layout(model, c.layout);
-                    self.headings.calibrated(c);
-                }
-                self.kinematics.start_at_n_pose(model, heading_rad, &mut self.raw);
+                self.start_calibrated(model);
                 return Ok(Outcome::Calibrated { heading_rad });
             }
             CalibrationStep::Kept => Outcome::Output,

@@ -197,6 +197,21 @@ impl<W: Write> TableWriter<W> {
         self
     }
 
+    /// A text cell quoted as RFC 4180 has it (in double quotes, each `"` doubled), for
+    /// text that may hold the separator.
+    pub fn quoted(&mut self, s: &str) -> &mut Self {
+        self.next_cell();
+        self.line.push(b'"');
+        for b in s.bytes() {
+            if b == b'"' {
+                self.line.push(b'"');
+            }
+            self.line.push(b);
+        }
+        self.line.push(b'"');
+        self
+    }
+
     /// Ends the row (an empty row is written as an empty line); a row with a
     /// non-finite cell is refused instead.
     pub fn end_row(&mut self) -> std::io::Result<()> {

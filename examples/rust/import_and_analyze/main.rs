@@ -55,7 +55,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         rate_hz: reader.header.rate_hz,
         ..PipelineConfig::default()
     };
-    let a = analyze(&model, &mut reader, pipeline, Filtering::ZeroPhase, |_| {
+    let a = analyze(&model, &mut reader, pipeline, Filtering::ZeroPhase, None, |_| {
         Ok(Count(0))
     })?;
     let mut out = std::io::stdout().lock();
