@@ -22,6 +22,16 @@ struct Frame {
     index: i64,
     time_ms: f64,
     sensors: Vec<([f32; 4], [f32; 3])>,
+    /// What MVN writes beside: the segments' orientations (MVN's 23, segment to global)
+    /// and per sensor the angular rate (rad/s) and acceleration (m/s², gravity
+    /// included), both in the sensor frame, instead of the free acceleration. Without
+    /// it, each sensor's segment takes the sensor's orientation.
+    extra: Option<Extra>,
+}
+
+struct Extra {
+    segments: Vec<[f32; 4]>,
+    gyro_acc: Vec<([f32; 3], [f32; 3])>,
 }
 
 /// `n` numbers separated by spaces.
@@ -38,12 +48,20 @@ fn numbers(out: &mut String, values: impl IntoIterator<Item = f32>) {
 /// The head of an MVNX file, up to and including `<frames ...>` and the three
 /// calibration frames, as the manual's appendix lays it out.
 fn head(labels: &[&str], frame_rate: Option<&str>) -> String {
+    head_with(labels, frame_rate, "4", None)
+}
+
+/// [`head`] of MVNX `version`, with an `npose` calibration frame of these segment
+/// orientations (MVN's 23).
+fn head_with(labels: &[&str], frame_rate: Option<&str>, version: &str, npose: Option<&[[f32; 4]]>) -> String {
     let mut o = String::new();
     o.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     o.push_str(
         "<mvnx xmlns=\"http://www.xsens.com/mvn/mvnx\" \
-         xmlns:xsi=\"http://www.w3.org/2001/XMLSchema-instance\" version=\"4\">\n",
+         xmlns:xsi=\"http://www.w3.org/2001/XMLSchema-instance\" version=\"",
     );
+    o.push_str(version);
+    o.push_str("\">\n");
     o.push_str("<mvn version=\"2022.0.1\" build=\"fixture\"/>\n<comment>written by the test</comment>\n");
     let rate = frame_rate.map_or(String::new(), |r| format!(" frameRate=\"{r}\""));
     writeln!(
@@ -84,6 +102,11 @@ fn head(labels: &[&str], frame_rate: Option<&str>) -> String {
         )
         .unwrap();
     }
+    if let Some(segments) = npose {
+        o.push_str("<frame time=\"0\" tc=\"00:00:00:00\" ms=\"0\" type=\"npose\">\n<orientation>");
+        numbers(&mut o, segments.iter().flatten().copied());
+        writeln!(o, "</orientation>\n<position>{zero}</position>\n</frame>").unwrap();
+    }
     o
 }
 
@@ -98,15 +121,47 @@ fn frame_text(f: &Frame) -> String {
         1_700_000_000_000.0 + f.time_ms
     )
     .unwrap();
-    let segment4 = vec!["1 0 0 0"; 23].join(" ");
+    let segments: Vec<[f32; 4]> = match &f.extra {
+        Some(e) => e.segments.clone(),
+        None => mvn::SEGMENTS
+            .iter()
+            .map(|s| {
+                let k = mvn::SENSORS.iter().position(|l| l == s);
+                match k.and_then(|k| f.sensors.get(k)) {
+                    Some((q, _)) => {
+                        let n = q.iter().map(|x| x * x).sum::<f32>().sqrt();
+                        if n.is_finite() && n > 0.5 {
+                            q.map(|x| x / n)
+                        } else {
+                            [1.0, 0.0, 0.0, 0.0]
+                        }
+                    }
+                    None => [1.0, 0.0, 0.0, 0.0],
+                }
+            })
+            .collect(),
+    };
     let segment3 = vec!["0 0 0.9"; 23].join(" ");
-    writeln!(o, "<orientation>{segment4}</orientation>").unwrap();
+    o.push_str("<orientation>");
+    numbers(&mut o, segments.iter().flatten().copied());
+    o.push_str("</orientation>\n");
     writeln!(o, "<position>{segment3}</position>").unwrap();
     writeln!(o, "<velocity>{segment3}</velocity>").unwrap();
     writeln!(o, "<footContacts>1 1 1 1</footContacts>").unwrap();
-    o.push_str("<sensorFreeAcceleration>");
-    numbers(&mut o, f.sensors.iter().flat_map(|s| s.1));
-    o.push_str("</sensorFreeAcceleration>\n");
+    match &f.extra {
+        None => {
+            o.push_str("<sensorFreeAcceleration>");
+            numbers(&mut o, f.sensors.iter().flat_map(|s| s.1));
+            o.push_str("</sensorFreeAcceleration>\n");
+        }
+        Some(e) => {
+            o.push_str("<sensorAcceleration>");
+            numbers(&mut o, e.gyro_acc.iter().flat_map(|s| s.1));
+            o.push_str("</sensorAcceleration>\n<sensorAngularVelocity>");
+            numbers(&mut o, e.gyro_acc.iter().flat_map(|s| s.0));
+            o.push_str("</sensorAngularVelocity>\n");
+        }
+    }
     let field = vec!["0.3 0 -0.4"; f.sensors.len()].join(" ");
     writeln!(o, "<sensorMagneticField>{field}</sensorMagneticField>").unwrap();
     o.push_str("<sensorOrientation>");
@@ -186,6 +241,7 @@ fn a_fixture_imports_to_its_orientations() {
             index: 40 + index,
             time_ms: (index * 1000 / 60) as f64,
             sensors,
+            extra: None,
         });
         index += 1;
     }
@@ -198,6 +254,7 @@ fn a_fixture_imports_to_its_orientations() {
         index: f.index,
         time_ms: f.time_ms,
         sensors: f.sensors.clone(),
+        extra: None,
     };
     write_mvnx(&file, &labels, Some("60"), frames.iter().map(same));
     let (ok, _, err) = ergostream(
@@ -287,6 +344,7 @@ fn session_as_mvnx(frames: &[ImuFrame], path: &Path) {
                 None => (shoulder(f, *label == "RightShoulder"), [0.0; 3]),
             })
             .collect(),
+        extra: None,
     });
     write_mvnx(path, &mvn::SENSORS, Some("100"), mvnx_frames);
 }
@@ -447,6 +505,7 @@ fn base() -> String {
             index: k,
             time_ms: 10.0 * k as f64,
             sensors,
+            extra: None,
         }));
     }
     text.push_str(TAIL);
@@ -607,6 +666,7 @@ fn malformed_files_are_refused_with_offset_and_field() {
                     index: 0,
                     time_ms: 0.0,
                     sensors: vec![([1.0, 0.0, 0.0, 0.0], [0.0; 3]); 17],
+                    extra: None,
                 }));
                 t.push_str(TAIL);
                 t.into_bytes()
@@ -766,6 +826,7 @@ fn malformed_files_are_refused_with_offset_and_field() {
             index: k,
             time_ms: 10.0 * k as f64,
             sensors,
+            extra: None,
         }));
     }
     t.push_str(TAIL);
@@ -858,6 +919,7 @@ fn an_hour_long_file_streams_in_bounded_memory() {
         index: k as i64,
         time_ms: (k * 1000 / 60) as f64,
         sensors: data[k % 64].clone(),
+        extra: None,
     });
     write_mvnx(&file, &mvn::SENSORS, Some("60"), frames);
     let size = std::fs::metadata(&file).unwrap().len();
@@ -880,4 +942,192 @@ fn an_hour_long_file_streams_in_bounded_memory() {
         wall.as_secs_f64(),
         max_rss as f64 / 1e6
     );
+}
+
+/// A trial cut from a longer recording, as MVN writes it (version 3, `npose` and
+/// `tpose` calibration frames, segment orientations, `sensorAngularVelocity` and
+/// `sensorAcceleration`, no `sensorFreeAcceleration`), starting in motion without an
+/// N-pose: imported to its orientations and rates, and analysed with MVN's calibration
+/// (each sensor's mounting from its segment's orientation) to the simulator's joint
+/// angles and to the loads of the whole recording analysed from its N-pose.
+///
+/// The fixture's segment orientations are what MVN computes: `R_seg = R_sensor ·
+/// R_sensor(N-pose)ᵀ`, the segment frames upright and facing x in the N-pose, with
+/// the N-pose the simulator's first (still) frame, which the trial leaves out.
+#[test]
+fn a_trial_without_an_n_pose_analyses_with_mvns_calibration() {
+    let prefix = Prefix::new("mvnx_no_npose");
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let run = |args: &[&str]| {
+        let (ok, stdout, err) = ergostream(&prefix, args);
+        assert!(ok, "{args:?}: {err}");
+        (stdout, err)
+    };
+    run(&[
+        "simulate",
+        "--task",
+        "stoop-asymmetric-close",
+        "--duration",
+        "14",
+        "--noise",
+        "none",
+        "--fast",
+        "--out",
+        &p("full.ergo"),
+    ]);
+    let sim = ergostream::ergo::reader::read(Path::new(&p("full.ergo"))).unwrap();
+    let quat = |wxyz: [f32; 4]| {
+        let [w, x, y, z] = wxyz.map(f64::from);
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+    };
+    let n_pose: Vec<UnitQuaternion<f64>> = sim.frames[0]
+        .samples
+        .iter()
+        .map(|s| quat(s.orientation_wxyz))
+        .collect();
+    // The trial starts in motion: from the first frame with a joint angle past 0.3 rad.
+    let start = sim
+        .truth
+        .iter()
+        .find(|t| t.q.iter().any(|v| v.abs() > 0.3))
+        .unwrap()
+        .sequence;
+    let cut: Vec<&ImuFrame> = sim.frames.iter().filter(|f| f.sequence >= start).collect();
+    assert!(cut.len() > 500, "{} frames in the trial", cut.len());
+    let t0 = cut[0].timestamp_ns;
+    let g = Vector3::new(0.0, 0.0, ergostream::dynamics::STANDARD_GRAVITY);
+    let mvnx = cut.iter().map(|f| {
+        let mut sensors = Vec::new();
+        let mut gyro_acc = Vec::new();
+        for label in mvn::SENSORS {
+            let site = mvn::site_of(label).unwrap_or(SensorSite::Chest);
+            let s = &f.samples[site as usize];
+            let r = quat(s.orientation_wxyz);
+            let acc = r.inverse() * (Vector3::from(s.free_acc_world.map(f64::from)) + g);
+            sensors.push((s.orientation_wxyz, [0.0; 3]));
+            gyro_acc.push((s.gyro_sensor, [acc.x as f32, acc.y as f32, acc.z as f32]));
+        }
+        let segments = mvn::SEGMENTS
+            .iter()
+            .map(|segment| match mvn::SENSORS.iter().position(|l| l == segment) {
+                Some(k) => {
+                    let site = mvn::site_of(segment).unwrap_or(SensorSite::Chest);
+                    let s = quat(sensors[k].0) * n_pose[site as usize].inverse();
+                    quaternion_f32(&s)
+                }
+                None => [1.0, 0.0, 0.0, 0.0],
+            })
+            .collect();
+        Frame {
+            index: f.sequence as i64,
+            time_ms: (f.timestamp_ns - t0) as f64 * 1e-6,
+            sensors,
+            extra: Some(Extra { segments, gyro_acc }),
+        }
+    });
+    {
+        let identity = [[1.0f32, 0.0, 0.0, 0.0]; 23];
+        let mut w = std::io::BufWriter::new(std::fs::File::create(p("trial.mvnx")).unwrap());
+        w.write_all(head_with(&mvn::SENSORS, Some("100"), "3", Some(&identity)).as_bytes())
+            .unwrap();
+        for f in mvnx {
+            w.write_all(frame_text(&f).as_bytes()).unwrap();
+        }
+        w.write_all(TAIL.as_bytes()).unwrap();
+    }
+    let (_, err) = run(&["import", &p("trial.mvnx"), "--out", &p("trial.ergo")]);
+    assert!(
+        err.contains("free accelerations from sensorAcceleration"),
+        "{err}"
+    );
+    assert!(!err.contains("derived from sensorOrientation"), "{err}");
+    assert!(err.contains("MVN's calibration"), "{err}");
+    let trial = ergostream::ergo::reader::read(Path::new(&p("trial.ergo"))).unwrap();
+    let stated = trial.stated_n_pose.as_ref().expect("a stated N-pose");
+    assert!(stated.source.contains("`npose` frame"), "{}", stated.source);
+    assert_eq!(
+        stated.calibration_frames,
+        ["identity", "tpose", "tpose-isb", "npose"]
+    );
+    // Imported to what was written: orientations, rates, free accelerations.
+    let (mut orientation, mut rate, mut free) = (0.0f64, 0.0f64, 0.0f64);
+    for (got, want) in trial.frames.iter().zip(&cut) {
+        assert_eq!(got.valid_mask, want.valid_mask & !(1 << SensorSite::T3 as u32));
+        for site in SensorSite::ALL.iter().filter(|s| **s != SensorSite::T3) {
+            let (g, w) = (&got.samples[*site as usize], &want.samples[*site as usize]);
+            assert_eq!(g.status & (status::GYRO_DERIVED | status::NO_FREE_ACC), 0);
+            let d = |a: &[f32], b: &[f32]| {
+                a.iter()
+                    .zip(b)
+                    .fold(0.0f64, |m, (x, y)| m.max((x - y).abs() as f64))
+            };
+            orientation = orientation.max(d(&g.orientation_wxyz, &w.orientation_wxyz));
+            rate = rate.max(d(&g.gyro_sensor, &w.gyro_sensor));
+            free = free.max(d(&g.free_acc_world, &w.free_acc_world));
+        }
+    }
+    println!("trial import: orientations within {orientation:e}, rates {rate:e} rad/s, free accelerations {free:e} m/s²");
+    assert!(orientation <= 1e-6 && rate <= 1e-6 && free <= 1e-4);
+    // Analysed without an N-pose, and the whole recording from its N-pose.
+    let (stdout, _) = run(&["analyze", &p("trial.mvnx"), "--no-plot", "--out", &p("trial_out")]);
+    assert!(
+        stdout.contains("calibration: the recording's own (MVN"),
+        "{stdout}"
+    );
+    let facts = std::fs::read_to_string(dir.path().join("trial_out/facts.csv")).unwrap();
+    assert!(
+        facts.contains("\"calibration\",\"the recording's own (MVN"),
+        "{facts}"
+    );
+    run(&["analyze", &p("full.ergo"), "--no-plot", "--out", &p("full_out")]);
+    let joints = table(&dir.path().join("trial_out/joints.csv"));
+    let seq = joints.0.iter().position(|c| c == "sequence").unwrap();
+    let first_q = joints.0.iter().position(|c| c.starts_with("q_")).unwrap();
+    let mut worst = (0.0f64, String::new());
+    for row in &joints.1 {
+        let sequence = row[seq] as u64 + start;
+        let truth = sim.truth.iter().find(|t| t.sequence == sequence).unwrap();
+        for (k, q) in row[first_q..].iter().enumerate() {
+            let d = (q - truth.q[k]).abs().to_degrees();
+            if d > worst.0 {
+                worst = (d, joints.0[first_q + k].clone());
+            }
+        }
+    }
+    println!(
+        "trial without an N-pose: joint angles within {:.3}° of the truth (largest at {})",
+        worst.0, worst.1
+    );
+    assert!(worst.0 <= 0.5, "{worst:?}");
+    let trial_loads = table(&dir.path().join("trial_out/loads.csv"));
+    let full_loads = table(&dir.path().join("full_out/loads.csv"));
+    let col = |t: &(Vec<String>, Vec<Vec<f64>>), c: &str| t.0.iter().position(|x| x == c).unwrap();
+    let full_seq = col(&full_loads, "sequence");
+    let extension = col(&full_loads, "l5s1_extension");
+    let reference = full_loads
+        .1
+        .iter()
+        .filter(|r| r[full_seq] as u64 >= start)
+        .fold(0.0f64, |m, r| m.max(r[extension].abs()));
+    for column in ["l5s1_extension", "l5s1_lateral_flexion", "l5s1_twist"] {
+        let (a, b) = (col(&trial_loads, column), col(&full_loads, column));
+        let mut peak = 0.0f64;
+        let mut worst = 0.0f64;
+        for row in &trial_loads.1 {
+            let sequence = row[col(&trial_loads, "sequence")] as u64 + start;
+            let full = full_loads
+                .1
+                .iter()
+                .find(|r| r[full_seq] as u64 == sequence)
+                .unwrap();
+            peak = peak.max(full[b].abs());
+            worst = worst.max((row[a] - full[b]).abs());
+        }
+        println!("trial without an N-pose: {column}: within {worst:.3} N m of the N-pose analysis (its peak {peak:.1} N m, peak extension {reference:.1} N m)");
+        assert!(
+            worst <= 0.01 * reference,
+            "{column}: {worst} N m, peak extension {reference} N m"
+        );
+    }
 }

@@ -4,7 +4,8 @@
 //! has a hand load), `scores.csv` (RULA and REBA), `action_levels.csv` (time at each
 //! action level), the OpenSim files `joints.mot` (the named angles, degrees) and
 //! `loads.sto` ([`crate::interchange::formats::opensim`]), the plots `l5s1.png` and `scores.png`
-//! ([`super::plot`]) and the HTML report `report.html` ([`super::report`]). Times count
+//! ([`super::plot`]), the HTML report `report.html` ([`super::report`]) and `facts.csv`
+//! (what the analysis used: calibration, filtering, frames). Times count
 //! from the session's first frame, as `inspect`'s do.
 //!
 //! [`Writer`] is the analysis' [`Sink`]: rows and alerts go in batches to a thread

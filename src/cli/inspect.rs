@@ -11,8 +11,10 @@ use ergostream::ergo::inspect::{summarize, LISTED};
 
 #[derive(Debug, Clone, Args)]
 pub struct InspectArgs {
-    /// Session file (`.ergo`).
+    /// Session file (`.ergo`), or any recording `import` reads (imported on the way).
     pub file: PathBuf,
+    #[command(flatten)]
+    pub recording: super::interchange::RecordingArgs,
     /// The body model whose joints the layout's missing sensors leave assumed.
     #[command(flatten)]
     pub body: BodyArgs,
@@ -20,7 +22,8 @@ pub struct InspectArgs {
 
 pub fn run(args: &InspectArgs) -> Result<()> {
     let model = args.body.build()?;
-    let mut reader = format::open(&args.file)?;
+    let session = args.recording.session(&args.file, 1)?;
+    let mut reader = format::open(session.path())?;
     let (s, damage) = summarize(&mut reader);
     let h = &reader.header;
     let layout = h.layout()?;
@@ -32,6 +35,14 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         h.session_version, h.proto_version, h.subject_id, h.subject_profile, h.rate_hz, h.source
     );
     println!("  sensor layout: {layout}");
+    if let Some(n) = &s.stated_n_pose {
+        println!("  stated N-pose: {} ({} sensors)", n.source, n.sensors.len());
+    }
+    if let Some(frames) = s.stated_n_pose.as_ref().map(|n| &n.calibration_frames) {
+        if !frames.is_empty() {
+            println!("  the recording's calibration frames: {}", frames.join(", "));
+        }
+    }
     match layout.require_pelvis() {
         Err(e) => println!("  the pipeline cannot run this layout: {e}"),
         Ok(_) => {

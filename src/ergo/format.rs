@@ -104,6 +104,9 @@ pub struct StatedNPose {
     /// Where it came from, for the outputs (`MVN: segment and sensor orientations`).
     pub source: String,
     pub sensors: Vec<(String, [f64; 4])>,
+    /// The recording's calibration frames, by kind (MVNX: `identity`, `npose`,
+    /// `tpose`, ...), for `inspect`.
+    pub calibration_frames: Vec<String>,
 }
 
 /// One record of a session.

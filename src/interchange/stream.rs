@@ -7,7 +7,7 @@ use ergostream_proto::{status, ImuFrame};
 
 use super::sensors_not_in;
 use super::{derive_rates, ImportError, ImportNotice, ImportReport};
-use crate::ergo::format::{Header, Record, SessionWriter};
+use crate::ergo::format::{Header, Record, SessionWriter, StatedNPose};
 use crate::model::layout::SensorLayout;
 use crate::support::files::{Output, WriteError};
 
@@ -31,6 +31,11 @@ pub trait FrameStream {
     /// What was skipped, replaced or derived on the way, one sentence each (naming the
     /// file), for the user; asked once the stream has ended.
     fn notices(&self) -> Vec<String>;
+    /// The N-pose the recording's own system calibrated with, when it states one (MVNX);
+    /// asked once the stream is open, before its first frame.
+    fn stated_n_pose(&self) -> Option<StatedNPose> {
+        None
+    }
 }
 
 /// Frames per block of rate derivation: the memory a stream import holds.
@@ -159,6 +164,9 @@ fn write_stream(
     let mut seen = 0;
     {
         let mut w = SessionWriter::new(&mut out, &header).map_err(write_error)?;
+        if let Some(n) = stream.stated_n_pose() {
+            w.write(&Record::NPose(n)).map_err(write_error)?;
+        }
         let mut window = RateWindow::new(rate_hz);
         let mut put = |f: &ImuFrame| -> Result<(), ImportError> {
             report.count(f);

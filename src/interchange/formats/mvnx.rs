@@ -46,7 +46,11 @@ use quick_xml::Reader;
 
 use crate::interchange::orientation::set_orientation;
 use crate::interchange::rate::{choose_rate, RateError};
-use crate::interchange::{FrameStream, ImportError, StreamFacts, World, MAX_FREE_ACC_M_S2};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+use crate::dynamics::STANDARD_GRAVITY;
+use crate::ergo::format::StatedNPose;
+use crate::interchange::{FrameStream, ImportError, StreamFacts, World, MAX_FREE_ACC_M_S2, MAX_RATE_RAD_S};
 use crate::model::mvn;
 use crate::support::files::{excerpt, ReadError};
 
@@ -63,6 +67,13 @@ pub const MAX_NAME_BYTES: usize = 256;
 pub const MAX_SENSORS: usize = 64;
 /// Frames read ahead to check the rate against their `time`.
 pub const PREFETCH: usize = 256;
+/// Largest angle a sensor's mounting in its segment (segment and sensor orientations of
+/// one frame) may lie from the trial's, rad: MVN applies one calibration to a trial, so
+/// beyond it the file's segment and sensor data contradict each other.
+pub const MAX_MOUNT_SPREAD_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+/// Largest tilt from upright of a sensor's segment in the `npose` calibration frame,
+/// rad: MVN's segment frames are upright in the N-pose.
+pub const MAX_NPOSE_TILT_RAD: f64 = 30.0 * std::f64::consts::PI / 180.0;
 /// Latest `time` a frame may have, ms (1e6 s, the longest session).
 const MAX_TIME_MS: f64 = 1e9;
 
@@ -136,6 +147,14 @@ enum Element {
     Frame,
     Orientation,
     FreeAcc,
+    /// `sensorAngularVelocity`.
+    Gyro,
+    /// `sensorAcceleration`.
+    Acc,
+    Segments,
+    Segment,
+    /// A frame's `orientation`: the segments'.
+    SegmentOrientation,
     Other,
 }
 
@@ -162,6 +181,14 @@ struct Current {
     orientation: bool,
     /// Free acceleration per sensor slot (NaN where not given).
     free_acc: Option<Vec<[f64; 3]>>,
+    /// Angular rate (rad/s, sensor frame) and acceleration (m/s², sensor frame,
+    /// gravity included) per sensor slot.
+    gyro: Option<Vec<[f64; 3]>>,
+    acc: Option<Vec<[f64; 3]>>,
+    /// Segment orientations (segment → global, w x y z), in `segments` order.
+    segments: Option<Vec<[f64; 4]>>,
+    /// Sensor orientations per slot (NaN: missing).
+    sensors: Vec<[f64; 4]>,
 }
 
 /// An MVNX file read frame by frame ([`FrameStream`]).
@@ -201,6 +228,22 @@ pub struct MvnxReader<R: Read> {
     cut: Option<String>,
     /// Labels MVN does not use (props), ignored.
     unknown_labels: Vec<String>,
+    /// The `segments` labels, in frame-data order.
+    segment_labels: Vec<String>,
+    /// The calibration frame being read (its kind), and the `npose` frame's segment
+    /// orientations.
+    calibration_kind: Option<String>,
+    npose: Option<(Vec<[f64; 4]>, At)>,
+    /// Each slot's mounting in its segment (segment → sensor as MVN applies it,
+    /// summed quaternions over the first frames, then fixed), and the largest angle
+    /// a frame's mounting was seen from it (rad), with that frame's index.
+    mounts: Vec<Option<nalgebra::Vector4<f64>>>,
+    mount_frames: usize,
+    mount_spread: Option<(f64, i64)>,
+    /// Frames with the sensors' own angular rates, and with free accelerations derived
+    /// from `sensorAcceleration`.
+    frames_with_gyro: usize,
+    frames_with_acc: usize,
     done: bool,
 }
 
@@ -261,6 +304,14 @@ impl<R: Read> MvnxReader<R> {
             frames_read: 0,
             cut: None,
             unknown_labels: Vec::new(),
+            segment_labels: Vec::new(),
+            calibration_kind: None,
+            npose: None,
+            mounts: Vec::new(),
+            mount_frames: 0,
+            mount_spread: None,
+            frames_with_gyro: 0,
+            frames_with_acc: 0,
             done: false,
         };
         let mut times = Vec::new();
@@ -460,6 +511,15 @@ impl<R: Read> MvnxReader<R> {
             (Some(Element::Frames), "frame") => Element::Frame,
             (Some(Element::Frame), "sensorOrientation") if !self.skipping => Element::Orientation,
             (Some(Element::Frame), "sensorFreeAcceleration") if !self.skipping => Element::FreeAcc,
+            (Some(Element::Frame), "sensorAngularVelocity") if !self.skipping => Element::Gyro,
+            (Some(Element::Frame), "sensorAcceleration") if !self.skipping => Element::Acc,
+            (Some(Element::Frame), "orientation")
+                if !self.skipping || self.calibration_kind.as_deref() == Some("npose") =>
+            {
+                Element::SegmentOrientation
+            }
+            (Some(Element::Subject), "segments") if self.segment_labels.is_empty() => Element::Segments,
+            (Some(Element::Segments), "segment") => Element::Segment,
             _ => Element::Other,
         };
         match element {
@@ -479,15 +539,33 @@ impl<R: Read> MvnxReader<R> {
                 }
             }
             Element::Sensors => self.sensors_seen = true,
+            Element::Segments => {}
             Element::Sensor => self.sensor(e)?,
             Element::Frames => self.frames(e)?,
             Element::Frame => self.frame(e)?,
-            Element::Orientation | Element::FreeAcc => {
-                let c = self.current.as_ref().expect("a normal frame is open");
-                let (given, name) = match element {
-                    Element::Orientation => (c.orientation, "sensorOrientation"),
-                    _ => (c.free_acc.is_some(), "sensorFreeAcceleration"),
+            Element::Segment => {
+                let label = self.attribute(e, "segment", "label")?.unwrap_or_default();
+                if self.segment_labels.len() >= MAX_SENSORS {
+                    let message = format!("more than {MAX_SENSORS} segments listed (MVN has 23)");
+                    return Err(self.err_here(None, "segments", message).into());
+                }
+                self.segment_labels.push(excerpt(&label).into_owned());
+            }
+            Element::Orientation
+            | Element::FreeAcc
+            | Element::Gyro
+            | Element::Acc
+            | Element::SegmentOrientation => {
+                let given = match (element, &self.current) {
+                    (Element::SegmentOrientation, None) => self.npose.is_some(),
+                    (_, None) => false,
+                    (Element::Orientation, Some(c)) => c.orientation,
+                    (Element::FreeAcc, Some(c)) => c.free_acc.is_some(),
+                    (Element::Gyro, Some(c)) => c.gyro.is_some(),
+                    (Element::Acc, Some(c)) => c.acc.is_some(),
+                    (_, Some(c)) => c.segments.is_some(),
                 };
+                let name = name_of(element);
                 if given {
                     return Err(self
                         .err_here(None, name, "given twice in one frame".into())
@@ -567,6 +645,7 @@ impl<R: Read> MvnxReader<R> {
         if let Some(kind) = kind.filter(|k| k != "normal") {
             self.skipping = true;
             self.skipped_frames += 1;
+            self.calibration_kind = Some(kind.clone());
             if self.skipped_types.len() < 8 && !self.skipped_types.contains(&kind) {
                 self.skipped_types.push(excerpt(&kind).into_owned());
             }
@@ -619,13 +698,23 @@ impl<R: Read> MvnxReader<R> {
             frame,
             orientation: false,
             free_acc: None,
+            gyro: None,
+            acc: None,
+            segments: None,
+            sensors: Vec::new(),
         });
         Ok(())
     }
 
     fn text(&mut self, t: &str, what: &str) -> Result<Step, ImportError> {
         match self.parent() {
-            Some(Element::Orientation | Element::FreeAcc) => {
+            Some(
+                Element::Orientation
+                | Element::FreeAcc
+                | Element::Gyro
+                | Element::Acc
+                | Element::SegmentOrientation,
+            ) => {
                 if self.text.len() + t.len() > MAX_VALUES_BYTES {
                     let field = self.value_name();
                     let message = format!("more than {MAX_VALUES_BYTES} bytes of values");
@@ -647,15 +736,18 @@ impl<R: Read> MvnxReader<R> {
     }
 
     fn value_name(&self) -> &'static str {
-        match self.parent() {
-            Some(Element::Orientation) => "sensorOrientation",
-            _ => "sensorFreeAcceleration",
-        }
+        self.parent().map_or("", name_of)
     }
 
     fn reference(&mut self) -> Result<Step, ImportError> {
         match self.parent() {
-            Some(Element::Orientation | Element::FreeAcc) => {
+            Some(
+                Element::Orientation
+                | Element::FreeAcc
+                | Element::Gyro
+                | Element::Acc
+                | Element::SegmentOrientation,
+            ) => {
                 let field = self.value_name();
                 Err(self
                     .err_here(None, field, "an entity reference among the numbers".into())
@@ -693,17 +785,7 @@ impl<R: Read> MvnxReader<R> {
         if !self.stack.is_empty() {
             // The innermost element the reader follows.
             let open = self.stack.iter().rev().find(|e| **e != Element::Other);
-            let name = match open.unwrap_or(&Element::Other) {
-                Element::Mvnx => "mvnx",
-                Element::Subject => "subject",
-                Element::Sensors => "sensors",
-                Element::Sensor => "sensor",
-                Element::Frames => "frames",
-                Element::Frame => "frame",
-                Element::Orientation => "sensorOrientation",
-                Element::FreeAcc => "sensorFreeAcceleration",
-                Element::Other => "an element",
-            };
+            let name = name_of(*open.unwrap_or(&Element::Other));
             return self.cut_short(&format!("the file ends inside `{name}`"));
         }
         if !self.root_seen {
@@ -730,11 +812,27 @@ impl<R: Read> MvnxReader<R> {
                 Ok(Step::More)
             }
             Element::FreeAcc => {
-                self.free_accelerations()?;
+                let acc = self.vectors("sensorFreeAcceleration", MAX_FREE_ACC_M_S2, "m/s²")?;
+                self.current.as_mut().expect("a normal frame is open").free_acc = Some(acc);
+                Ok(Step::More)
+            }
+            Element::Gyro => {
+                let gyro = self.vectors("sensorAngularVelocity", MAX_RATE_RAD_S, "rad/s")?;
+                self.current.as_mut().expect("a normal frame is open").gyro = Some(gyro);
+                Ok(Step::More)
+            }
+            Element::Acc => {
+                let acc = self.vectors("sensorAcceleration", MAX_FREE_ACC_M_S2, "m/s²")?;
+                self.current.as_mut().expect("a normal frame is open").acc = Some(acc);
+                Ok(Step::More)
+            }
+            Element::SegmentOrientation => {
+                self.segment_orientations()?;
                 Ok(Step::More)
             }
             Element::Frame if self.skipping => {
                 self.skipping = false;
+                self.calibration_kind = None;
                 Ok(Step::More)
             }
             Element::Frame => self.frame_end(),
@@ -744,7 +842,14 @@ impl<R: Read> MvnxReader<R> {
 
     /// The numbers of the value element just read, `per` to a sensor.
     fn values(&self, per: usize, field: &str) -> Result<Vec<f64>, MvnxError> {
-        let n = self.slots.len() * per;
+        let labels: Vec<&str> = self.slots.iter().map(|s| s.label.as_str()).collect();
+        self.values_of(&labels, "sensors", per, field)
+    }
+
+    /// The numbers of the value element just read, `per` to each of `labels` (the
+    /// `what` of the file).
+    fn values_of(&self, labels: &[&str], what: &str, per: usize, field: &str) -> Result<Vec<f64>, MvnxError> {
+        let n = labels.len() * per;
         let frame = self.current.as_ref().map(|c| c.index);
         let mut out = Vec::with_capacity(n);
         for (k, token) in self.text.split_ascii_whitespace().enumerate() {
@@ -752,11 +857,10 @@ impl<R: Read> MvnxReader<R> {
                 break;
             }
             let v = token.parse::<f64>().map_err(|_| {
-                let slot = &self.slots[k / per];
                 let message = format!(
                     "value {} ({} {}): `{}` is not a number",
                     k + 1,
-                    slot.label,
+                    labels[k / per],
                     component(per, k % per),
                     excerpt(token)
                 );
@@ -767,8 +871,8 @@ impl<R: Read> MvnxReader<R> {
         let count = self.text.split_ascii_whitespace().count();
         if count != n {
             let message = format!(
-                "{count} values, not {per} for each of the {} sensors ({n})",
-                self.slots.len()
+                "{count} values, not {per} for each of the {} {what} ({n})",
+                labels.len()
             );
             return Err(self.err_at(self.text_at, frame, field, message));
         }
@@ -783,6 +887,7 @@ impl<R: Read> MvnxReader<R> {
         let mut scratch = ImuFrame::default();
         for (k, slot) in self.slots.iter().enumerate() {
             let wxyz = [v[4 * k], v[4 * k + 1], v[4 * k + 2], v[4 * k + 3]];
+            c.sensors.push(wxyz);
             // A shoulder sensor is checked like the others, on a frame thrown away.
             let (f, site) = match slot.site {
                 Some(site) => (&mut c.frame, site),
@@ -810,11 +915,12 @@ impl<R: Read> MvnxReader<R> {
         Ok(())
     }
 
-    fn free_accelerations(&mut self) -> Result<(), ImportError> {
-        let field = "sensorFreeAcceleration";
+    /// The 3-vectors per sensor of the value element just read, each bounded by
+    /// `limit` (`unit`) per axis; all three NaN is a missing value.
+    fn vectors(&self, field: &str, limit: f64, unit: &str) -> Result<Vec<[f64; 3]>, MvnxError> {
         let v = self.values(3, field)?;
         let frame = self.current.as_ref().map(|c| c.index);
-        let mut acc = Vec::with_capacity(self.slots.len());
+        let mut out = Vec::with_capacity(self.slots.len());
         for (k, slot) in self.slots.iter().enumerate() {
             let a = [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
             let nan = a.iter().filter(|x| x.is_nan()).count();
@@ -822,17 +928,101 @@ impl<R: Read> MvnxReader<R> {
                 Some("partly missing (NaN): give all three axes or none".to_string())
             } else {
                 a.iter()
-                    .position(|x| x.abs() > MAX_FREE_ACC_M_S2)
-                    .map(|i| format!("{} is beyond ±{MAX_FREE_ACC_M_S2} m/s²", a[i]))
+                    .position(|x| x.abs() > limit)
+                    .map(|i| format!("{} is beyond ±{limit} {unit}", a[i]))
             };
             if let Some(message) = bad {
                 let message = format!("{} (values {}-{}): {message}", slot.label, 3 * k + 1, 3 * k + 3);
+                return Err(self.err_at(self.text_at, frame, field, message));
+            }
+            out.push(a);
+        }
+        Ok(out)
+    }
+
+    /// A frame's segment orientations: a normal frame's, or the `npose` frame's.
+    fn segment_orientations(&mut self) -> Result<(), ImportError> {
+        let field = "orientation";
+        if self.segment_labels.is_empty() {
+            // Without `segments` the values cannot be told apart: not read.
+            return Ok(());
+        }
+        let labels: Vec<&str> = self.segment_labels.iter().map(String::as_str).collect();
+        let v = self.values_of(&labels, "segments", 4, field)?;
+        let frame = self.current.as_ref().map(|c| c.index);
+        let mut out = Vec::with_capacity(labels.len());
+        for (k, label) in labels.iter().enumerate() {
+            let q = [v[4 * k], v[4 * k + 1], v[4 * k + 2], v[4 * k + 3]];
+            let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !norm.is_finite() || (norm - 1.0).abs() > 1e-3 {
+                let message = format!(
+                    "segment {label} (values {}-{}): quaternion norm {norm} is not 1",
+                    4 * k + 1,
+                    4 * k + 4
+                );
                 return Err(self.err_at(self.text_at, frame, field, message).into());
             }
-            acc.push(a);
+            out.push(q.map(|x| x / norm));
         }
-        self.current.as_mut().expect("a normal frame is open").free_acc = Some(acc);
+        if self.current.is_none() {
+            // The `npose` frame: the segments of our sensors upright.
+            for slot in self.slots.iter().filter(|s| s.site.is_some()) {
+                let Some(j) = labels.iter().position(|l| *l == slot.label) else {
+                    continue;
+                };
+                let up = unit(out[j]) * Vector3::z();
+                let tilt = up.z.clamp(-1.0, 1.0).acos();
+                if tilt > MAX_NPOSE_TILT_RAD {
+                    let message = format!(
+                        "the `npose` calibration frame is not an N-pose: segment {} is tilted {:.0}° from \
+                         upright (MVN's segments are upright in the N-pose; at most {:.0}°)",
+                        slot.label,
+                        tilt.to_degrees(),
+                        MAX_NPOSE_TILT_RAD.to_degrees()
+                    );
+                    return Err(self.err_at(self.text_at, None, field, message).into());
+                }
+            }
+        }
+        match &mut self.current {
+            Some(c) => c.segments = Some(out),
+            None => self.npose = Some((out, self.text_at)),
+        }
         Ok(())
+    }
+
+    /// Each sensor's mounting in its segment as this frame shows it (`R_segᵀ R_sensor`),
+    /// summed over the first [`PREFETCH`] frames, then checked against the sum's mean:
+    /// MVN applies one calibration to a whole trial.
+    fn mountings(&mut self, c: &Current) {
+        let Some(segments) = &c.segments else { return };
+        if self.mounts.is_empty() {
+            self.mounts = vec![None; self.slots.len()];
+        }
+        for (k, slot) in self.slots.iter().enumerate() {
+            let Some(j) = self.segment_labels.iter().position(|l| *l == slot.label) else {
+                continue;
+            };
+            let q = c.sensors[k];
+            if slot.site.is_none() || q[0].is_nan() {
+                continue;
+            }
+            let seg = unit(segments[j]);
+            let mount = seg.inverse() * unit(q);
+            let m = nalgebra::Vector4::new(mount.w, mount.i, mount.j, mount.k);
+            match &mut self.mounts[k] {
+                Some(sum) if self.mount_frames >= PREFETCH => {
+                    let mean = sum.normalize();
+                    let angle = 2.0 * mean.dot(&m).abs().min(1.0).acos();
+                    if self.mount_spread.is_none_or(|(a, _)| angle > a) {
+                        self.mount_spread = Some((angle, c.index));
+                    }
+                }
+                Some(sum) => *sum += if sum.dot(&m) < 0.0 { -m } else { m },
+                None => self.mounts[k] = Some(m),
+            }
+        }
+        self.mount_frames += 1;
     }
 
     fn frame_end(&mut self) -> Result<Step, ImportError> {
@@ -842,7 +1032,53 @@ impl<R: Read> MvnxReader<R> {
             return Err(self.err_here(Some(c.index), "sensorOrientation", message).into());
         }
         self.last = Some((c.index, c.time_ms));
+        self.mountings(&c);
+        if let Some((angle, index)) = self.mount_spread.filter(|(a, _)| *a > MAX_MOUNT_SPREAD_RAD) {
+            let message = format!(
+                "segment and sensor orientations disagree: a sensor's mounting in its segment moves \
+                 {:.1}° from the trial's (MVN applies one calibration to a trial; at most {:.0}°)",
+                angle.to_degrees(),
+                MAX_MOUNT_SPREAD_RAD.to_degrees()
+            );
+            return Err(self.err_here(Some(index), "orientation", message).into());
+        }
         let mut f = c.frame;
+        if let Some(gyro) = &c.gyro {
+            self.frames_with_gyro += 1;
+            for (slot, g) in self.slots.iter().zip(gyro) {
+                let Some(site) = slot.site else { continue };
+                let i = site as usize;
+                if f.valid_mask & (1 << i) == 0 || g[0].is_nan() {
+                    continue;
+                }
+                let s = &mut f.samples[i];
+                s.gyro_sensor = g.map(|x| x as f32);
+                s.status &= !status::GYRO_DERIVED;
+            }
+        }
+        if let (None, Some(acc)) = (&c.free_acc, &c.acc) {
+            self.frames_with_acc += 1;
+            for (k, (slot, a)) in self.slots.iter().zip(acc).enumerate() {
+                let Some(site) = slot.site else { continue };
+                let i = site as usize;
+                if f.valid_mask & (1 << i) == 0 || a[0].is_nan() {
+                    continue;
+                }
+                let free = unit(c.sensors[k]) * nalgebra::Vector3::from(*a)
+                    - nalgebra::Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
+                if free.amax() > MAX_FREE_ACC_M_S2 {
+                    let message = format!(
+                        "{}: free acceleration {:.0} m/s² (R·acc − g) is beyond ±{MAX_FREE_ACC_M_S2} m/s²",
+                        slot.label,
+                        free.amax()
+                    );
+                    return Err(self.err_here(Some(c.index), "sensorAcceleration", message).into());
+                }
+                let s = &mut f.samples[i];
+                s.free_acc_world = [free.x as f32, free.y as f32, free.z as f32];
+                s.status &= !status::NO_FREE_ACC;
+            }
+        }
         match &c.free_acc {
             Some(acc) => {
                 for (slot, a) in self.slots.iter().zip(acc) {
@@ -856,6 +1092,7 @@ impl<R: Read> MvnxReader<R> {
                     s.status &= !status::NO_FREE_ACC;
                 }
             }
+            None if c.acc.is_some() => {}
             None => self.frames_without_free_acc += 1,
         }
         if f.valid_mask == 0 {
@@ -865,6 +1102,31 @@ impl<R: Read> MvnxReader<R> {
         self.ready = Some((f, c.time_ms));
         Ok(Step::Frame)
     }
+}
+
+/// The XML name of `element`.
+fn name_of(element: Element) -> &'static str {
+    match element {
+        Element::Mvnx => "mvnx",
+        Element::Subject => "subject",
+        Element::Sensors => "sensors",
+        Element::Sensor => "sensor",
+        Element::Frames => "frames",
+        Element::Frame => "frame",
+        Element::Orientation => "sensorOrientation",
+        Element::FreeAcc => "sensorFreeAcceleration",
+        Element::Gyro => "sensorAngularVelocity",
+        Element::Acc => "sensorAcceleration",
+        Element::Segments => "segments",
+        Element::Segment => "segment",
+        Element::SegmentOrientation => "orientation",
+        Element::Other => "an element",
+    }
+}
+
+/// `wxyz` (near unit) as a unit quaternion.
+fn unit(wxyz: [f64; 4]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]))
 }
 
 /// The name of component `i` of a value with `per` components.
@@ -904,6 +1166,43 @@ impl<R: Read> FrameStream for MvnxReader<R> {
                 Step::End => return Ok(None),
             }
         }
+    }
+
+    /// MVN's calibration as the N-pose it stands for: each sensor's orientation
+    /// `N_seg · M`, where `M` is its mounting in its segment (`R_segᵀ R_sensor`, the
+    /// mean over the first [`PREFETCH`] frames) and `N_seg` its segment's orientation
+    /// in the N-pose: the `npose` frame's, else upright facing x (MVN's segment
+    /// frames are the global axes in the N-pose). `None` unless every sensor of ours
+    /// has its segment's orientation in the frames.
+    fn stated_n_pose(&self) -> Option<StatedNPose> {
+        let mut sensors = Vec::new();
+        for (k, slot) in self.slots.iter().enumerate() {
+            let Some(site) = slot.site else { continue };
+            let sum = self.mounts.get(k).copied().flatten()?;
+            let m = sum.normalize();
+            let mount = UnitQuaternion::from_quaternion(Quaternion::new(m[0], m[1], m[2], m[3]));
+            let j = self.segment_labels.iter().position(|l| *l == slot.label)?;
+            let n_pose = match &self.npose {
+                Some((segments, _)) => unit(segments[j]),
+                None => UnitQuaternion::identity(),
+            };
+            let q = n_pose * mount;
+            sensors.push((site.name().to_string(), [q.w, q.i, q.j, q.k]));
+        }
+        let first = self.pending.front()?;
+        Some(StatedNPose {
+            timestamp_ns: first.timestamp_ns,
+            source: format!(
+                "MVN: mountings from the segment and sensor orientations, in {}",
+                if self.npose.is_some() {
+                    "the file's `npose` frame"
+                } else {
+                    "an N-pose with the segments upright (no `npose` frame)"
+                }
+            ),
+            sensors,
+            calibration_frames: self.skipped_types.clone(),
+        })
     }
 
     fn notices(&self) -> Vec<String> {
@@ -952,7 +1251,26 @@ impl<R: Read> FrameStream for MvnxReader<R> {
                 self.frames_without_free_acc
             ));
         }
-        out.push("MVNX sensor data has no angular rates: derived from sensorOrientation".into());
+        if self.frames_with_acc > 0 {
+            out.push(format!(
+                "{} frames without sensorFreeAcceleration: free accelerations from sensorAcceleration \
+                 (sensor frame, gravity included): R·acc − (0, 0, {STANDARD_GRAVITY})",
+                self.frames_with_acc
+            ));
+        }
+        if self.frames_with_gyro < self.frames_read {
+            out.push(format!(
+                "{} frames without sensorAngularVelocity: angular rates derived from sensorOrientation",
+                self.frames_read - self.frames_with_gyro
+            ));
+        }
+        if let Some((angle, _)) = self.mount_spread {
+            out.push(format!(
+                "MVN's calibration: each sensor's mounting in its segment from the segment and sensor \
+                 orientations (within {:.2}° over the trial)",
+                angle.to_degrees()
+            ));
+        }
         out
     }
 }
