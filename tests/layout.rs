@@ -162,6 +162,7 @@ fn imported(dir: &Path, sto: &Path) -> std::path::PathBuf {
             rate_hz: None,
             subject: 1,
             force: false,
+            require_synced_clocks: false,
         },
         |_| {},
     )

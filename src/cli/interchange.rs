@@ -78,6 +78,10 @@ pub struct RecordingArgs {
     /// SampleTimeFine clock's; MVNX: the subject's frameRate, else the frames' time).
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
+    /// Refuse Movella DOT files whose clocks were not synchronised (default: align
+    /// them on their shared StartTime and PacketCounter, with a warning).
+    #[arg(long)]
+    pub require_synced_clocks: bool,
 }
 
 impl RecordingArgs {
@@ -98,6 +102,7 @@ impl RecordingArgs {
             rate_hz: self.rate,
             subject,
             force,
+            require_synced_clocks: self.require_synced_clocks,
         }
     }
 

@@ -90,6 +90,9 @@ pub struct ImportConfig {
     pub subject: u32,
     /// Replace an existing `out`.
     pub force: bool,
+    /// Refuse per-sensor files whose clocks were not synchronised (Movella DOT)
+    /// instead of aligning them on their shared `StartTime` and packet counter.
+    pub require_synced_clocks: bool,
 }
 
 /// Something the importer noticed and went on.

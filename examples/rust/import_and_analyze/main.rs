@@ -46,6 +46,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         rate_hz,
         subject: 1,
         force: false,
+        require_synced_clocks: false,
     };
     // A session is read as it is; anything else is imported into a temporary one.
     let input = as_session(config, |notice| eprintln!("{notice}"))?;
