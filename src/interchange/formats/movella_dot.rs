@@ -1,31 +1,37 @@
 //! Movella DOT CSV exports: the file the DOT app writes per sensor; several files
-//! synchronised on their `SampleTimeFine` clock and read in lock-step by
+//! aligned on their `SampleTimeFine` clocks (or, when the sensors were not
+//! synchronised, on `StartTime` and `PacketCounter`) and read in lock-step by
 //! [`super::per_sensor`].
 //!
 //! Written from the Movella "DOT User Manual" (data export):
 //! - A preamble (`sep=,`, `DeviceTag:,<tag>` or `DeviceTag: <tag>`,
-//!   `FirmwareVersion:`, `AppVersion:`, `StartTime:`, a copyright line, a blank
-//!   line), read in any order with lines missing; the header row, which starts with
-//!   `PacketCounter`, is required.
-//! - Columns: `PacketCounter` (not read: the clock aligns), `SampleTimeFine` (µs, u32, wraps at 2^32 µs ≈ 71.6
-//!   min; steps of 8333 at 120 Hz), then the outputs chosen: `Quat_W, Quat_X, Quat_Y,
+//!   `FirmwareVersion:`, `AppVersion:`, `SyncStatus:`, `OutputRate:,60Hz`,
+//!   `StartTime:`, a copyright line, a blank line), read in any order with lines
+//!   missing; the header row, which starts with `PacketCounter`, is required.
+//! - Columns: `PacketCounter` (u32, one per sample at the output rate: a step of k is
+//!   k − 1 lost packets), `SampleTimeFine` (µs, u32, wraps at 2^32 µs ≈ 71.6 min;
+//!   steps of 8333 at 120 Hz), then the outputs chosen: `Quat_W, Quat_X, Quat_Y,
 //!   Quat_Z` (sensor → global, z up) or `Euler_X, Euler_Y, Euler_Z` (degrees; X roll,
 //!   Y pitch, Z yaw, R = Rz(Z)·Ry(Y)·Rx(X)), `FreeAcc_X..Z` (m/s², global, gravity
 //!   removed), `Acc_X..Z` (m/s², sensor frame, gravity included), `Gyr_X..Z` (the
 //!   manual's "angular velocity", deg/s in the export: converted to rad/s).
-//! - A file's sensor: its device tag, else its file stem (see `--map`).
+//! - A file's sensor: its device tag, else the MAC address in its name (the app names
+//!   files `<tag>_<MAC>_<date>_<time>.csv`, and its default tag may be every
+//!   sensor's), else its file stem (see `--map`).
 //!
 //! Alignment: the files share the clock after the app's synchronisation; frames are
-//! the points of a grid at the clock's mean step (over its first rows) from the
+//! the points of a grid at the clock's step per packet (over its first rows) from the
 //! earliest first sample; a sample within a quarter period of a point belongs to it,
-//! a point without a file's sample is that sensor's missing sample. The rate:
-//! `SampleTimeFine`'s ([`crate::interchange::rate::choose_rate`]), `--rate` overruling
-//! it within 5 %.
+//! a point without a file's sample is that sensor's missing sample (a lost packet).
+//! Clocks that share no instant were not synchronised: with one `StartTime` in every
+//! file the files are aligned on it and the packet counter, with a warning. The
+//! rate: `OutputRate`, else `SampleTimeFine`'s most common step per packet
+//! ([`crate::interchange::rate::common_step`]), `--rate` overruling either within 5 %.
 
 use std::f64::consts::PI;
 use std::io::Read;
 
-use super::per_sensor::{layout, ColumnNames, Preamble, Vendor, MAX_PREAMBLE_LINES};
+use super::per_sensor::{layout, parse_hz, ColumnNames, Preamble, Vendor, MAX_PREAMBLE_LINES};
 use crate::interchange::{ImportError, TableError};
 use crate::support::files::{excerpt, LineReader};
 
@@ -43,6 +49,7 @@ pub static VENDOR: Vendor = Vendor {
     counter_modulus: 1 << 32,
     clock_modulus: 1 << 32,
     aligns_by_counter: false,
+    rate_line: "OutputRate",
     looks_like,
     read_preamble,
 };
@@ -67,10 +74,17 @@ pub(crate) const COLUMNS: ColumnNames = ColumnNames {
     gyro: ["Gyr_X", "Gyr_Y", "Gyr_Z"],
 };
 
+/// The value of preamble line `line` if it is field `key` (`key:,value`, `key: value`).
+fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    let v = line.strip_prefix(key)?.trim_start();
+    let v = v.strip_prefix(':').unwrap_or(v);
+    Some(v.trim().trim_start_matches(',').trim_end_matches(',').trim())
+}
+
 /// Reads the preamble and the header row; the clock is required.
 fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Preamble, ImportError> {
     let err = TableError::in_file(file);
-    let mut tag = None;
+    let (mut tag, mut rate, mut start, mut sync) = (None, None, None, None);
     let mut count = 0;
     while let Some((line, text)) = lines.next_line()? {
         let t = text.trim();
@@ -94,20 +108,34 @@ fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Pr
             }
             continue;
         }
-        if let Some(v) = t.strip_prefix("DeviceTag") {
-            let v = v.trim_start().strip_prefix(':').unwrap_or(v);
-            let v = v.trim().trim_start_matches(',').trim_end_matches(',').trim();
-            if !v.is_empty() {
-                tag = Some(v.to_string());
-            }
+        let present = |v: &str| (!v.is_empty()).then(|| v.to_string());
+        if let Some(v) = field(t, "DeviceTag") {
+            tag = present(v);
+            continue;
+        }
+        if let Some(v) = field(t, "OutputRate") {
+            let r = parse_hz(v).ok_or_else(|| {
+                err(
+                    line,
+                    "OutputRate",
+                    format!("`{}` is not a rate in Hz", excerpt(v)),
+                )
+            })?;
+            rate = Some((r, line));
+            continue;
+        }
+        if let Some(v) = field(t, "StartTime") {
+            start = present(v).map(|v| (v, line));
+            continue;
+        }
+        if let Some(v) = field(t, "SyncStatus") {
+            sync = present(v);
             continue;
         }
         if !t.starts_with("PacketCounter") {
             continue;
         }
-        let mut layout = layout(&VENDOR, text, line, file)?;
-        // The clock aligns the files; the packet counter is not read.
-        layout.counter = None;
+        let layout = layout(&VENDOR, text, line, file)?;
         if layout.clock.is_none() {
             return Err(err(
                 line,
@@ -117,8 +145,10 @@ fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Pr
             .into());
         }
         return Ok(Preamble {
-            rate: None,
+            rate,
             tag,
+            start,
+            sync,
             header_line: line,
             layout,
         });

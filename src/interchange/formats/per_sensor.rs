@@ -3,7 +3,10 @@
 //! ([`super::movella_dot`]).
 //!
 //! Each file is streamed line by line ([`LineReader`]), never read whole; the stream
-//! holds one row per file. What the two formats share:
+//! holds one row per file. Before that, a first pass over each file notes which
+//! columns have a value in some row and how far its counter and clock go, in memory
+//! bounded by its number of columns; a column empty on every row is absent (MT
+//! Manager writes time columns it has no values for). What the two formats share:
 //! - Columns are matched by name, in any order: a packet counter and the
 //!   `SampleTimeFine` clock, the orientation (a quaternion, scalar first; the rotation
 //!   matrix `Mat[i][j]`; or Euler angles in degrees, R = Rz(yaw)·Ry(pitch)·Rx(roll)),
@@ -18,16 +21,26 @@
 //!   forward is taken as a step back, which is an error, as is a repeated value. Every
 //!   file's first value is unwrapped against the first file's, so a file that starts
 //!   just after a wrap lines up with one that starts just before it.
-//! - Which sensor a file is: a `--map` entry for its id (device tag, then the file
-//!   stem or a part of it after a `_`), else an id that is one of our sensor names or
-//!   an OpenSense name; two files for one sensor are refused.
+//! - Which sensor a file is: a `--map` entry for one of its ids (the device tag, the
+//!   MAC address in its name, written with `-`, `:` or nothing, then the file stem
+//!   and its parts after each `_`), else an id that is one of our sensor names or an
+//!   OpenSense name. An id another file has too is passed over (the DOT app's default
+//!   tag, the date and time in its names) unless it names a sensor, which is refused
+//!   naming both files, as are two files of one MAC or two files for one sensor.
+//! - The rate: stated (`Update Rate`, `OutputRate`), else the clock's most common step
+//!   per packet over each file's first rows (the clock step over the counter step, so
+//!   lost packets do not lower it: [`common_step`]); without a stated or given rate,
+//!   steps with no clear most common one are an error at the first odd step.
 //! - Alignment ([`Align`]): on the packet counter (MT: the files of one recording
-//!   share it) or on a time grid of the clock (DOT). A packet or grid point a file
-//!   lacks is that sensor's missing sample; one all files lack is a gap. Files that
-//!   share no packet or grid point are refused.
-//! - An empty or NaN orientation is a missing sample (counted); a row cut short at
-//!   the end of a file (a recording stopped mid-write) is skipped (counted); elsewhere
-//!   a row of the wrong length is an error.
+//!   share it) or on a time grid of the clock (DOT; see [`clock_alignment`] for
+//!   clocks that were not synchronised). A packet or grid point a file lacks is that
+//!   sensor's missing sample (per file, the samples lost between its first and last
+//!   and the longest gap are noticed); one all files lack is a gap. Files that share
+//!   no packet or grid point are refused.
+//! - An empty or NaN orientation is a missing sample (counted); a row whose aligning
+//!   counter or clock is empty cannot be placed and is skipped (counted); a row cut
+//!   short at the end of a file (a recording stopped mid-write) is skipped (counted);
+//!   elsewhere a row of the wrong length is an error.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -39,7 +52,7 @@ use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use crate::dynamics::STANDARD_GRAVITY;
 use crate::interchange::columns::site_named;
 use crate::interchange::orientation::set_orientation;
-use crate::interchange::rate::{choose_rate, clock_rate, RateError};
+use crate::interchange::rate::{choose_shown_rate, common_step, nominal, CommonStep, RateError, CLEAR_SHARE};
 use crate::interchange::{
     import_stream, FrameStream, ImportConfig, ImportError, ImportNotice, ImportReport, StreamFacts,
     TableError, World, MAX_FREE_ACC_M_S2, MAX_RATE_RAD_S,
@@ -68,6 +81,8 @@ pub struct Vendor {
     /// Files are aligned by their packet counters (one clock for all sensors) rather
     /// than by their sample clocks.
     pub(crate) aligns_by_counter: bool,
+    /// The preamble line that states the rate (errors name it).
+    pub rate_line: &'static str,
     /// Whether the first lines of a file (`head`, lossy text) look like this format.
     pub looks_like: fn(&str) -> bool,
     /// Reads the preamble and the header row.
@@ -162,8 +177,37 @@ pub(crate) struct Preamble {
     pub rate: Option<(f64, usize)>,
     /// Device tag (DOT).
     pub tag: Option<String>,
+    /// When the recording started, as written, and its line (DOT `StartTime`).
+    pub start: Option<(String, usize)>,
+    /// Whether the sensor's clock was synchronised, as written (DOT `SyncStatus`).
+    pub sync: Option<String>,
     pub header_line: usize,
     pub layout: Layout,
+}
+
+/// A stated rate (`100.0Hz`, `60Hz`, `60 Hz`, `100`), Hz; `None` unless a positive
+/// finite number.
+pub(crate) fn parse_hz(text: &str) -> Option<f64> {
+    let v = text.trim();
+    let number = v
+        .strip_suffix("Hz")
+        .or_else(|| v.strip_suffix("hz"))
+        .unwrap_or(v)
+        .trim();
+    number.parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0)
+}
+
+impl Layout {
+    /// The layout without the columns that have no value in any row (`filled[k]`:
+    /// column k has one): absent columns, not empty values.
+    fn drop_empty(&mut self, filled: &[bool]) {
+        let has = |k: usize| filled.get(k).copied().unwrap_or(true);
+        self.counter = self.counter.filter(|&k| has(k));
+        self.clock = self.clock.filter(|&k| has(k));
+        for group in [&mut self.acc, &mut self.free_acc, &mut self.gyro] {
+            *group = group.filter(|at| at.iter().any(|&k| has(k)));
+        }
+    }
 }
 
 /// Finds the columns of header row `line` (its cells `header`).
@@ -341,6 +385,8 @@ pub(crate) enum Source {
 pub(crate) struct Input {
     pub name: String,
     pub source: Source,
+    /// Which columns have a value in some row ([`Scan`]); empty before the scan.
+    pub filled: Vec<bool>,
 }
 
 impl Input {
@@ -370,6 +416,8 @@ pub(crate) struct SensorFile {
     pub cut_short: usize,
     /// Rows with an empty or NaN orientation (missing samples).
     pub missing: usize,
+    /// Rows whose aligning counter or clock is empty: they cannot be placed, skipped.
+    pub unplaced: usize,
 }
 
 impl SensorFile {
@@ -381,7 +429,8 @@ impl SensorFile {
         reference: (Option<u64>, Option<u64>),
     ) -> Result<Self, ImportError> {
         let mut lines = LineReader::new(input.open()?, &input.name);
-        let preamble = (vendor.read_preamble)(&mut lines, &input.name)?;
+        let mut preamble = (vendor.read_preamble)(&mut lines, &input.name)?;
+        preamble.layout.drop_empty(&input.filled);
         let (counter_mod, clock_mod) = (vendor.counter_modulus, vendor.clock_modulus);
         Ok(SensorFile {
             vendor,
@@ -392,6 +441,7 @@ impl SensorFile {
             clock: Unwrap::new(clock_mod, reference.1),
             cut_short: 0,
             missing: 0,
+            unplaced: 0,
         })
     }
 
@@ -499,17 +549,23 @@ fn numbers<const N: usize>(
     }
 }
 
-/// An integer counter cell below `modulus`.
-fn counter_cell(cell: &str, modulus: u64, line: usize, column: &str, file: &str) -> Result<u64, TableError> {
+/// An integer counter cell below `modulus`; `None` when empty (a missing value).
+fn counter_cell(
+    cell: &str,
+    modulus: u64,
+    line: usize,
+    column: &str,
+    file: &str,
+) -> Result<Option<u64>, TableError> {
     let c = cell.trim();
     match c.parse::<u64>() {
-        Ok(v) if v < modulus => Ok(v),
+        Ok(v) if v < modulus => Ok(Some(v)),
+        Err(_) if c.is_empty() => Ok(None),
         Ok(_) => Err(TableError::in_file(file)(
             line,
             column,
             format!("`{}` is beyond the counter's range (below {modulus})", excerpt(c)),
         )),
-        Err(_) if c.is_empty() => Err(TableError::in_file(file)(line, column, "empty".into())),
         Err(_) => Err(TableError::in_file(file)(
             line,
             column,
@@ -533,20 +589,14 @@ fn parse_row(
 ) -> Result<Row, TableError> {
     let err = TableError::in_file(file);
     let names = &layout.names;
-    let counter = match layout.counter {
-        Some(k) => {
-            let raw = counter_cell(cells[k], counter.modulus, line, &names[k], file)?;
-            Some(counter.next(raw).map_err(|m| err(line, &names[k], m))?)
-        }
-        None => None,
+    let unwrapped = |at: Option<usize>, u: &mut Unwrap| -> Result<Option<u64>, TableError> {
+        let Some(k) = at else { return Ok(None) };
+        counter_cell(cells[k], u.modulus, line, &names[k], file)?
+            .map(|raw| u.next(raw).map_err(|m| err(line, &names[k], m)))
+            .transpose()
     };
-    let clock = match layout.clock {
-        Some(k) => {
-            let raw = counter_cell(cells[k], clock.modulus, line, &names[k], file)?;
-            Some(clock.next(raw).map_err(|m| err(line, &names[k], m))?)
-        }
-        None => None,
-    };
+    let counter = unwrapped(layout.counter, counter)?;
+    let clock = unwrapped(layout.clock, clock)?;
     let (q, column): (Option<UnitQuaternion<f64>>, &str) = match &layout.orientation {
         OrientationColumns::Quaternion(at) => {
             let column = &names[at[0]];
@@ -702,6 +752,7 @@ fn list_inputs(vendor: &'static Vendor, path: &Path) -> Result<(Vec<Input>, Vec<
             vec![Input {
                 name: name.clone(),
                 source: Source::Path(path.to_path_buf()),
+                filled: Vec::new(),
             }],
             Vec::new(),
         ));
@@ -727,6 +778,7 @@ fn list_inputs(vendor: &'static Vendor, path: &Path) -> Result<(Vec<Input>, Vec<
             inputs.push(Input {
                 name: n,
                 source: Source::Path(p),
+                filled: Vec::new(),
             });
         } else {
             passed.push(n);
@@ -764,15 +816,14 @@ pub(crate) fn head_of(path: &Path) -> String {
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
-/// A file's candidate ids: for DOT its device tag first; then the file stem, then
-/// each part of it after a `_`, longest first (`MT_0120_00B421E6` gives
-/// `0120_00B421E6`, `00B421E6`).
+/// A file's candidate ids, in the order a map is searched: for DOT its device tag;
+/// the MAC address in its name ([`mac_of`], written `D4:22:CD:00:03:7A`); then the
+/// file stem, then each part of it after a `_`, longest first (`MT_0120_00B421E6`
+/// gives `0120_00B421E6`, `00B421E6`).
 fn ids_of(input: &Input, tag: Option<&str>) -> Vec<String> {
     let mut ids: Vec<String> = tag.into_iter().map(str::to_string).collect();
-    let stem = Path::new(&input.name)
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let stem = stem_of(input);
+    ids.extend(mac_in(&stem));
     for (k, c) in stem.char_indices() {
         if k == 0 {
             ids.push(stem.clone());
@@ -784,15 +835,74 @@ fn ids_of(input: &Input, tag: Option<&str>) -> Vec<String> {
     ids
 }
 
-/// The id a file is shown by: the tag, else the stem's part after its last `_`.
-fn shown_id(input: &Input, tag: Option<&str>) -> String {
-    ids_of(input, tag).pop().unwrap_or_default()
+fn stem_of(input: &Input) -> String {
+    Path::new(&input.name)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// The MAC address among the parts of a file stem (split at `_` and spaces).
+fn mac_in(stem: &str) -> Option<String> {
+    stem.split(['_', ' ']).find_map(|part| mac_of(part, true))
+}
+
+/// `text` as a MAC address, written `D4:22:CD:00:03:7A`: six hex pairs separated by
+/// `-` or `:`, or twelve hex digits, any letter case; in a file name (`in_name`)
+/// twelve decimal digits are a date and time, not a MAC.
+pub(crate) fn mac_of(text: &str, in_name: bool) -> Option<String> {
+    let t = text.trim();
+    let b = t.as_bytes();
+    let hex: String = match b.len() {
+        17 if (b[2] == b'-' || b[2] == b':') && (2..17).step_by(3).all(|k| b[k] == b[2]) => {
+            t.split(b[2] as char).collect()
+        }
+        12 => t.to_string(),
+        _ => return None,
+    };
+    if hex.len() != 12 || !hex.bytes().all(|c| c.is_ascii_hexdigit()) {
+        return None;
+    }
+    if in_name && b.len() == 12 && hex.bytes().all(|c| c.is_ascii_digit()) {
+        return None;
+    }
+    let hex = hex.to_ascii_uppercase();
+    Some(
+        (0..6)
+            .map(|k| &hex[2 * k..2 * k + 2])
+            .collect::<Vec<_>>()
+            .join(":"),
+    )
+}
+
+/// Whether the map's `name` names the file id `id`: equal, or one MAC address written
+/// either way.
+fn names_id(name: &str, id: &str) -> bool {
+    name == id || mac_of(name, false).is_some_and(|m| mac_of(id, false).as_deref() == Some(m.as_str()))
+}
+
+/// The id a file is shown by: the first of its tag, its MAC and its stem's part after
+/// the last `_` that no other file has (`shared`), else its first id no other has.
+fn shown_id(input: &Input, tag: Option<&str>, shared: &dyn Fn(&str) -> bool) -> String {
+    let ids = ids_of(input, tag);
+    let preferred = [
+        tag.map(str::to_string),
+        mac_in(&stem_of(input)),
+        ids.last().cloned(),
+    ];
+    preferred
+        .into_iter()
+        .flatten()
+        .find(|id| !shared(id))
+        .or_else(|| ids.iter().find(|id| !shared(id)).cloned())
+        .or_else(|| ids.last().cloned())
+        .unwrap_or_default()
 }
 
 impl Plan {
     /// The recording at `config.table` (a file or a folder), each file given its
-    /// sensor by `map` ([`crate::interchange::map`]), the rate chosen; `notes` hears
-    /// what was passed over.
+    /// sensor by `map` ([`crate::interchange::map`]), the rate chosen and the
+    /// alignment decided; `note` hears what was passed over and what was decided.
     pub(crate) fn new(
         vendor: &'static Vendor,
         config: &ImportConfig,
@@ -809,68 +919,127 @@ impl Plan {
             ));
         }
         let folder = config.table.display().to_string();
+        let files_error = |message: String| ImportError::Files {
+            file: folder.clone(),
+            message,
+        };
+        let mut probed = Vec::with_capacity(inputs.len());
+        for mut input in inputs {
+            let probe = Probe::read(vendor, &mut input)?;
+            probed.push((input, probe));
+        }
+        // Which sensor each file is. An id another file has too tells nothing (the DOT
+        // app's default tag, the date and time in its names) unless it names a sensor.
+        let ids: Vec<Vec<String>> = probed
+            .iter()
+            .map(|(i, p)| ids_of(i, p.preamble.tag.as_deref()))
+            .collect();
+        let names: Vec<String> = probed.iter().map(|(i, _)| i.name.clone()).collect();
+        let other_with =
+            |k: usize, id: &str| (0..ids.len()).find(|&j| j != k && ids[j].iter().any(|x| x == id));
+        for (k, (input, _)) in probed.iter().enumerate() {
+            let Some(mac) = mac_in(&stem_of(input)) else {
+                continue;
+            };
+            if let Some(j) = (0..k).find(|&j| mac_in(&stem_of(&probed[j].0)).as_deref() == Some(mac.as_str()))
+            {
+                return Err(files_error(format!(
+                    "{} and {} have one MAC address, {mac}: give one file per sensor",
+                    names[j], names[k]
+                )));
+            }
+        }
+        let named = |id: &str| {
+            map.iter()
+                .find(|(n, _)| names_id(n, id))
+                .map(|(_, s)| *s)
+                .or_else(|| site_named(id, &[]))
+        };
         let mut sites: Vec<(Input, SensorSite)> = Vec::new();
+        let mut shown = Vec::new();
         let mut unknown: Vec<String> = Vec::new();
         let mut probes = Vec::new();
-        for input in inputs {
-            let probe = Probe::read(vendor, &input, (None, None))?;
-            let tag = probe.preamble.tag.as_deref();
-            let ids = ids_of(&input, tag);
-            let site = ids
+        for (k, (input, probe)) in probed.into_iter().enumerate() {
+            let own = |id: &&String| other_with(k, id).is_none();
+            let in_map = |id: &String| map.iter().find(|(n, _)| names_id(n, id)).map(|(_, s)| *s);
+            let site = ids[k]
                 .iter()
-                .find_map(|id| map.iter().find(|(n, _)| n == id).map(|(_, s)| *s))
-                .or_else(|| ids.iter().find_map(|id| site_named(id, &[])));
-            match site {
-                None => unknown.push(shown_id(&input, tag)),
-                Some(s) => {
-                    if let Some((other, _)) = sites.iter().find(|(_, t)| *t == s) {
-                        return Err(ImportError::Files {
-                            file: folder,
-                            message: format!(
-                                "{} and {} are both sensor {}: give one file per sensor",
-                                other.name,
-                                input.name,
-                                s.name()
-                            ),
-                        });
-                    }
-                    sites.push((input, s));
-                    probes.push(probe);
+                .filter(own)
+                .find_map(in_map)
+                .or_else(|| ids[k].iter().filter(own).find_map(|id| site_named(id, &[])));
+            let tag = probe.preamble.tag.as_deref();
+            let id = shown_id(&input, tag, &|id| other_with(k, id).is_some());
+            let Some(s) = site else {
+                let one = ids[k].iter().find_map(|id| named(id).map(|s| (id, s)));
+                if let Some((id, s)) = one {
+                    let j = other_with(k, id).expect("the id is shared");
+                    return Err(files_error(format!(
+                        "{} and {} both have the id `{}`, which names sensor {}: nothing tells them apart",
+                        names[j.min(k)],
+                        names[j.max(k)],
+                        excerpt(id),
+                        s.name()
+                    )));
                 }
+                unknown.push(id);
+                continue;
+            };
+            if let Some((other, _)) = sites.iter().find(|(_, t)| *t == s) {
+                return Err(files_error(format!(
+                    "{} and {} are both sensor {}: give one file per sensor",
+                    other.name,
+                    input.name,
+                    s.name()
+                )));
             }
+            sites.push((input, s));
+            shown.push(id);
+            probes.push(probe);
         }
         if !unknown.is_empty() {
             let known = match &config.map {
                 Some(m) => format!("the map {} does not name them", m.display()),
                 None => "give --map with `id = sensor` lines (or OpenSense's IMU mappings XML)".into(),
             };
-            return Err(ImportError::Files {
-                file: folder,
-                message: format!(
-                    "no sensor for the ids {} (ids found: {}): {known}",
-                    unknown.join(", "),
-                    sites
-                        .iter()
-                        .map(|(i, _)| shown_id(i, None))
-                        .chain(unknown.iter().cloned())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            });
+            return Err(files_error(format!(
+                "no sensor for the ids {} (ids found: {}): {known}",
+                unknown.join(", "),
+                shown
+                    .iter()
+                    .chain(unknown.iter())
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
         }
         let unused: Vec<&str> = map
             .iter()
             .filter(|(n, _)| {
-                !sites
-                    .iter()
-                    .zip(&probes)
-                    .any(|((i, _), p)| ids_of(i, p.preamble.tag.as_deref()).contains(n))
+                !sites.iter().zip(&probes).any(|((i, _), p)| {
+                    ids_of(i, p.preamble.tag.as_deref())
+                        .iter()
+                        .any(|id| names_id(n, id))
+                })
             })
             .map(|(n, _)| n.as_str())
             .collect();
         if config.map.is_some() && !unused.is_empty() {
             let names: Vec<_> = unused.iter().take(20).map(|n| excerpt(n).into_owned()).collect();
             note(format!("map entries without a file: {}", names.join(", ")));
+        }
+        for (p, (i, _)) in probes.iter().zip(&sites) {
+            if let Some(s) = p
+                .preamble
+                .sync
+                .as_deref()
+                .filter(|s| !s.eq_ignore_ascii_case("synced"))
+            {
+                note(format!(
+                    "{}: SyncStatus `{}`: its clock may not be synchronised with the others'",
+                    i.name,
+                    excerpt(s)
+                ));
+            }
         }
         // The rate.
         let stated = probes
@@ -882,7 +1051,7 @@ impl Plan {
                 if (r - s).abs() > 1e-9 * s {
                     return Err(TableError::in_file(&i.name)(
                         line,
-                        "Update Rate",
+                        vendor.rate_line,
                         format!("{r} Hz, while {} states {s} Hz", first.name),
                     )
                     .into());
@@ -891,25 +1060,40 @@ impl Plan {
         }
         let given = config.rate_hz;
         let mut rate: Option<(f64, &str)> = None;
-        let mut clock_hz = None;
+        let mut clock_step_s = None;
         for (p, (i, _)) in probes.iter().zip(&sites) {
-            let times: Vec<f64> = p.clocks.iter().map(|&c| c as f64 * vendor.tick_s()).collect();
             let stated = p.preamble.rate.map(|r| r.0);
             let r = if p.preamble.layout.clock.is_none() {
                 match given.or(stated) {
                     Some(r) => r,
-                    None => return Err(TableError::in_file(&i.name)(
-                        p.preamble.header_line,
-                        "SampleTimeFine",
-                        "no `// Update Rate` line and no SampleTimeFine column to tell the rate: give --rate"
-                            .into(),
-                    )
-                    .into()),
+                    None => {
+                        return Err(TableError::in_file(&i.name)(
+                            p.preamble.header_line,
+                            "SampleTimeFine",
+                            format!(
+                                "no `{}` line and no SampleTimeFine values to tell the rate: give --rate",
+                                vendor.rate_line
+                            ),
+                        )
+                        .into())
+                    }
                 }
             } else {
-                choose_rate(given, stated, &times).map_err(|e| {
+                let steps = p.steps(vendor.tick_s());
+                let common = common_step(&steps.iter().map(|s| s.1).collect::<Vec<_>>());
+                let clear = common.filter(|c| c.share >= CLEAR_SHARE);
+                if let (Some(c), None, None) = (common, clear, given.or(stated)) {
+                    return Err(irregular(vendor, &i.name, &steps, c).into());
+                }
+                if clock_step_s.is_none() {
+                    clock_step_s = clear.map(|c| period_s(&steps, c));
+                }
+                let shown = clear.map(|c| nominal(1.0 / c.step_s));
+                choose_shown_rate(given, stated, shown).map_err(|e| {
                     let (line, field) = match (&e, p.preamble.rate) {
-                        (RateError::Disagrees { .. }, Some((_, l))) if given.is_none() => (l, "Update Rate"),
+                        (RateError::Disagrees { .. }, Some((_, l))) if given.is_none() => {
+                            (l, vendor.rate_line)
+                        }
                         _ => (p.preamble.header_line, "SampleTimeFine"),
                     };
                     let message = match e {
@@ -928,23 +1112,28 @@ impl Plan {
                     TableError::in_file(&i.name)(line, field, message)
                 })?
             };
-            if clock_hz.is_none() {
-                clock_hz = clock_rate(&times);
-            }
             match rate {
                 None => rate = Some((r, &i.name)),
                 Some((r0, f0)) if (r - r0).abs() > 0.05 * r0 => {
-                    return Err(ImportError::Files {
-                        file: folder,
-                        message: format!("{} runs at {r} Hz, {f0} at {r0} Hz", i.name),
-                    })
+                    return Err(files_error(format!("{} runs at {r} Hz, {f0} at {r0} Hz", i.name)))
                 }
                 Some(_) => {}
             }
         }
         let rate_hz = rate.map(|r| r.0).expect("at least one file");
-        let align = vendor.align(clock_hz.unwrap_or(rate_hz));
-        let reference = (probes[0].first_raw.0, probes[0].first_raw.1);
+        let align = if vendor.aligns_by_counter {
+            Align::Counter
+        } else {
+            clock_alignment(
+                vendor,
+                config,
+                &sites,
+                &probes,
+                vendor.align(clock_step_s.map_or(rate_hz, |s| 1.0 / s)),
+                &mut note,
+            )?
+        };
+        let reference = probes[0].first_raw();
         Ok(Plan {
             vendor,
             inputs: sites,
@@ -961,33 +1150,53 @@ impl Plan {
         bytes: &[u8],
         rate_hz: Option<f64>,
     ) -> Result<Plan, ImportError> {
-        let input = Input {
+        let mut input = Input {
             name: format!("fuzz.{}", vendor.extension()),
             source: Source::Bytes(bytes.into()),
+            filled: Vec::new(),
         };
-        let probe = Probe::read(vendor, &input, (None, None))?;
-        let times: Vec<f64> = probe.clocks.iter().map(|&c| c as f64 * vendor.tick_s()).collect();
+        let probe = Probe::read(vendor, &mut input)?;
+        let steps = probe.steps(vendor.tick_s());
+        let clear =
+            common_step(&steps.iter().map(|s| s.1).collect::<Vec<_>>()).filter(|c| c.share >= CLEAR_SHARE);
+        let stated = probe.preamble.rate.map(|r| r.0);
         let rate_hz = match probe.preamble.layout.clock {
-            None => rate_hz.or(probe.preamble.rate.map(|r| r.0)).unwrap_or(100.0),
-            Some(_) => choose_rate(rate_hz, probe.preamble.rate.map(|r| r.0), &times)
+            None => rate_hz.or(stated).unwrap_or(100.0),
+            Some(_) => choose_shown_rate(rate_hz, stated, clear.map(|c| nominal(1.0 / c.step_s)))
                 .map_err(|e| TableError::in_file(&input.name)(0, "rate", e.to_string()))?,
         };
         Ok(Plan {
             vendor,
-            reference: probe.first_raw,
+            reference: probe.first_raw(),
             inputs: vec![(input, SensorSite::RightFoot)],
             rate_hz,
-            align: vendor.align(clock_rate(&times).unwrap_or(rate_hz)),
+            align: vendor.align(clear.map_or(rate_hz, |c| 1.0 / period_s(&steps, c))),
             subject: 1,
         })
     }
 
-    /// Opens every file at its first row.
+    /// The key a row is placed by.
+    fn key(&self, row: &Row) -> Option<u64> {
+        match self.align {
+            Align::Counter => row.counter,
+            Align::Clock { .. } => row.clock,
+        }
+    }
+
+    /// Opens every file at its first row that can be placed.
     pub(crate) fn open(&self) -> Result<Box<dyn FrameStream>, ImportError> {
         let mut heads = Vec::with_capacity(self.inputs.len());
         for (input, site) in &self.inputs {
             let mut file = SensorFile::open(self.vendor, input, self.reference)?;
-            let next = file.next_row()?;
+            if let Align::Clock { .. } = self.align {
+                // The clock places the rows; the packet counter is not read.
+                file.preamble.layout.counter = None;
+            }
+            let mut next = file.next_row()?;
+            while next.as_ref().is_some_and(|r| self.key(r).is_none()) {
+                file.unplaced += 1;
+                next = file.next_row()?;
+            }
             if next.is_none() {
                 return Err(TableError::in_file(&input.name)(
                     file.lines.line(),
@@ -1002,15 +1211,14 @@ impl Plan {
                 next: None,
                 pending: next,
                 last: None,
+                placed: 0,
+                lost: 0,
+                longest_gap: 0,
             });
         }
-        let key = |r: &Row| match self.align {
-            Align::Counter => r.counter,
-            Align::Clock { .. } => r.clock,
-        };
         let origin = heads
             .iter()
-            .filter_map(|h| h.pending.as_ref().and_then(key))
+            .filter_map(|h| h.pending.as_ref().and_then(|r| self.key(r)))
             .min()
             .unwrap_or(0);
         let declared = self.inputs.iter().fold(0, |m, (_, s)| m | 1 << *s as u32);
@@ -1041,42 +1249,296 @@ impl Plan {
     }
 }
 
-/// What the start of a file tells: its preamble, its first counter and clock (raw),
-/// the unwrapped clock of its first rows.
+/// The error of a file whose clock steps per packet (`steps`: the line of each step's
+/// later row, s) have no clear most common one (`c`), when no rate is stated or given:
+/// at the first step outside the most common group.
+fn irregular(vendor: &Vendor, file: &str, steps: &[(usize, f64, f64)], c: CommonStep) -> TableError {
+    let (lo, hi) = c.range;
+    let (line, step, _) = steps
+        .iter()
+        .copied()
+        .find(|(_, d, _)| *d < lo || *d > hi)
+        .unwrap_or(steps[0]);
+    TableError::in_file(file)(
+        line,
+        "SampleTimeFine",
+        format!(
+            "a step of {:.3} ms per packet: the steps of the first {} rows are irregular (the most common, {:.3} ms, is {:.0} % of them) and no `{}` line states the rate: give --rate",
+            step * 1e3,
+            steps.len() + 1,
+            c.step_s * 1e3,
+            c.share * 100.0,
+            vendor.rate_line
+        ),
+    )
+}
+
+/// The clock's period, s: the ticks over the packets of the steps in the most common
+/// group `c` (`steps` as [`Probe::steps`]), so rounded steps (8333 and 8334 µs) do not
+/// drift.
+fn period_s(steps: &[(usize, f64, f64)], c: CommonStep) -> f64 {
+    let (lo, hi) = c.range;
+    let (ticks, packets) = steps
+        .iter()
+        .filter(|s| (lo..=hi).contains(&s.1))
+        .fold((0.0, 0.0), |(t, n), s| (t + s.1 * s.2, n + s.2));
+    if packets > 0.0 {
+        ticks / packets
+    } else {
+        c.step_s
+    }
+}
+
+/// How files aligned by their clocks (DOT) are put into frames, `on_clock` when the
+/// clocks agree: every file's SampleTimeFine span (first to last row) shares an instant
+/// with every other's. Clocks that disagree (sensors not synchronised) are aligned on
+/// the packet counter when every file states one `StartTime` (packet k of each file at
+/// StartTime + k periods), with a warning `note`, unless the config requires synced
+/// clocks; with different or missing StartTimes they are refused.
+fn clock_alignment(
+    vendor: &'static Vendor,
+    config: &ImportConfig,
+    sites: &[(Input, SensorSite)],
+    probes: &[Probe],
+    on_clock: Align,
+    note: &mut impl FnMut(String),
+) -> Result<Align, ImportError> {
+    let Align::Clock { period_ticks } = on_clock else {
+        return Ok(on_clock);
+    };
+    let Some(clocks) = probes.iter().map(|p| p.clock).collect::<Option<Vec<Span>>>() else {
+        return Ok(on_clock);
+    };
+    let reference = clocks.first().map(|c| c.first_raw);
+    let spans: Vec<(u64, u64)> = clocks
+        .iter()
+        .map(|c| {
+            let first = Unwrap::new(vendor.clock_modulus, reference)
+                .next(c.first_raw)
+                .unwrap_or(c.first_raw);
+            (first, first.saturating_add(c.ticks))
+        })
+        .collect();
+    let late = (0..spans.len()).max_by_key(|&k| spans[k].0);
+    let early = (0..spans.len()).min_by_key(|&k| spans[k].1);
+    let (Some(late), Some(early)) = (late, early) else {
+        return Ok(on_clock);
+    };
+    let (start, end) = (spans[late].0, spans[early].1);
+    if start as f64 <= end as f64 + 0.25 * period_ticks {
+        return Ok(on_clock);
+    }
+    let origin = spans.iter().map(|s| s.0).min().unwrap_or(0);
+    let at = |t: u64| t.saturating_sub(origin) as f64 * vendor.tick_s();
+    let apart = format!(
+        "{} ends at {:.3} s of the clocks before {} starts at {:.3} s",
+        sites[early].0.name,
+        at(end),
+        sites[late].0.name,
+        at(start)
+    );
+    let files_error = |message: String| ImportError::Files {
+        file: config.table.display().to_string(),
+        message,
+    };
+    let starts: Vec<Option<&str>> = probes
+        .iter()
+        .map(|p| p.preamble.start.as_ref().map(|s| s.0.as_str()))
+        .collect();
+    if let Some(k) = starts.iter().position(Option::is_none) {
+        return Err(files_error(format!(
+            "{apart}: the files do not overlap (one recording?), and {} has no StartTime line to align them on",
+            sites[k].0.name
+        )));
+    }
+    let first = starts[0].unwrap_or_default();
+    if starts.iter().any(|s| *s != Some(first)) {
+        let mut seen: Vec<&str> = Vec::new();
+        for s in starts.iter().flatten() {
+            if !seen.contains(s) {
+                seen.push(s);
+            }
+        }
+        let list: Vec<String> = seen
+            .iter()
+            .map(|start| {
+                let files: Vec<&str> = sites
+                    .iter()
+                    .zip(&starts)
+                    .filter(|(_, s)| **s == Some(*start))
+                    .map(|((i, _), _)| i.name.as_str())
+                    .collect();
+                format!("StartTime {}: {}", excerpt(start), files.join(", "))
+            })
+            .collect();
+        return Err(files_error(format!(
+            "{apart}, and their StartTimes differ ({}): the files are not one recording",
+            list.join("; ")
+        )));
+    }
+    if config.require_synced_clocks {
+        return Err(files_error(format!(
+            "the sensors' clocks were not synchronised ({apart}): refused by --require-synced-clocks (without it they are aligned on their StartTime and PacketCounter)"
+        )));
+    }
+    if let Some(k) = probes.iter().position(|p| p.preamble.layout.counter.is_none()) {
+        return Err(TableError::in_file(&sites[k].0.name)(
+            probes[k].preamble.header_line,
+            "PacketCounter",
+            format!("no values: the sensors' clocks were not synchronised ({apart}), and without the counter the files cannot be aligned on their StartTime"),
+        )
+        .into());
+    }
+    note(format!(
+        "warning: the sensors' clocks were not synchronised ({apart}): aligned on their one StartTime {} and PacketCounter instead (packet k of each file at StartTime + k periods)",
+        excerpt(first)
+    ));
+    Ok(Align::Counter)
+}
+
+/// A counter's first value (raw) and how far it goes from there (unwrapped ticks).
+#[derive(Debug, Clone, Copy)]
+struct Span {
+    first_raw: u64,
+    ticks: u64,
+}
+
+/// A counter column followed through a file's first pass; cells that are no counter
+/// value, repeat or go back are passed over (the read proper refuses them).
+struct SpanScan {
+    column: Option<usize>,
+    unwrap: Unwrap,
+    /// The first value, raw and unwrapped, and the last unwrapped.
+    first: Option<(u64, u64)>,
+    last: u64,
+}
+
+impl SpanScan {
+    fn new(column: Option<usize>, modulus: u64) -> Self {
+        SpanScan {
+            column,
+            unwrap: Unwrap::new(modulus, None),
+            first: None,
+            last: 0,
+        }
+    }
+
+    fn see(&mut self, column: usize, cell: &str) {
+        if self.column != Some(column) {
+            return;
+        }
+        let Some(raw) = cell.parse::<u64>().ok().filter(|v| *v < self.unwrap.modulus) else {
+            return;
+        };
+        if let Ok(total) = self.unwrap.next(raw) {
+            self.first.get_or_insert((raw, total));
+            self.last = total;
+        }
+    }
+
+    fn span(&self) -> Option<Span> {
+        self.first.map(|(first_raw, total)| Span {
+            first_raw,
+            ticks: self.last - total,
+        })
+    }
+}
+
+/// A first pass over a whole file, in bounded memory: which columns have a value in
+/// some row (`filled`; the others are absent), and the spans of its counter and clock.
+fn scan(
+    vendor: &'static Vendor,
+    input: &Input,
+) -> Result<(Vec<bool>, Option<Span>, Option<Span>), ImportError> {
+    let mut lines = LineReader::new(input.open()?, &input.name);
+    let layout = (vendor.read_preamble)(&mut lines, &input.name)?.layout;
+    let mut filled = vec![false; layout.names.len()];
+    let mut counter = SpanScan::new(layout.counter, vendor.counter_modulus);
+    let mut clock = SpanScan::new(layout.clock, vendor.clock_modulus);
+    let sep = vendor.separator();
+    while let Some((_, text)) = lines.next_line()? {
+        for (k, cell) in text.split(sep).enumerate().take(filled.len()) {
+            let cell = cell.trim();
+            if cell.is_empty() {
+                continue;
+            }
+            filled[k] = true;
+            counter.see(k, cell);
+            clock.see(k, cell);
+        }
+    }
+    Ok((filled, counter.span(), clock.span()))
+}
+
+/// What a file tells before it is streamed: its preamble (columns without a value in
+/// any row dropped), the spans of its counter and clock over the whole file, and the
+/// line, counter and clock of its first rows with a clock value.
 struct Probe {
     preamble: Preamble,
-    first_raw: (Option<u64>, Option<u64>),
-    clocks: Vec<u64>,
+    counter: Option<Span>,
+    clock: Option<Span>,
+    rows: Vec<(usize, Option<u64>, u64)>,
 }
 
 impl Probe {
-    fn read(
-        vendor: &'static Vendor,
-        input: &Input,
-        reference: (Option<u64>, Option<u64>),
-    ) -> Result<Probe, ImportError> {
-        let mut file = SensorFile::open(vendor, input, reference)?;
-        let mut clocks = Vec::new();
-        let mut first_raw = (None, None);
-        while clocks.len() < RATE_PROBE_ROWS {
+    /// Scans `input` (setting its filled columns), then reads its first rows.
+    fn read(vendor: &'static Vendor, input: &mut Input) -> Result<Probe, ImportError> {
+        let (filled, counter, clock) = scan(vendor, input)?;
+        input.filled = filled;
+        let mut file = SensorFile::open(vendor, input, (None, None))?;
+        let layout = &file.preamble.layout;
+        let c = vendor.columns();
+        let header = |column: &str, message: &str| -> ImportError {
+            TableError::in_file(&input.name)(file.preamble.header_line, column, message.into()).into()
+        };
+        if vendor.aligns_by_counter && layout.counter.is_none() {
+            return Err(header(
+                c.counter,
+                "empty on every row: the files are aligned on it",
+            ));
+        }
+        if !vendor.aligns_by_counter && layout.clock.is_none() {
+            return Err(header(
+                c.clock,
+                "empty on every row: the files are synchronised on it",
+            ));
+        }
+        let mut rows = Vec::new();
+        let clocked = layout.clock.is_some();
+        while clocked && rows.len() < RATE_PROBE_ROWS {
             let Some(row) = file.next_row()? else { break };
-            if first_raw == (None, None) {
-                first_raw = (file.counter.last.map(|l| l.0), file.clock.last.map(|l| l.0));
-            }
-            match row.clock {
-                Some(c) => clocks.push(c),
-                None => {
-                    if clocks.is_empty() && file.preamble.layout.clock.is_none() {
-                        break;
-                    }
-                }
+            if let Some(c) = row.clock {
+                rows.push((row.line, row.counter, c));
             }
         }
         Ok(Probe {
             preamble: file.preamble,
-            first_raw,
-            clocks,
+            counter,
+            clock,
+            rows,
         })
+    }
+
+    /// The raw first counter and clock: what other files' are unwrapped against.
+    fn first_raw(&self) -> (Option<u64>, Option<u64>) {
+        (self.counter.map(|s| s.first_raw), self.clock.map(|s| s.first_raw))
+    }
+
+    /// The clock's steps per packet (s) between the first rows, each with the later
+    /// row's line and its packets: the clock step over the counter step where both
+    /// rows have a counter (so lost packets do not count), else the clock step.
+    fn steps(&self, tick_s: f64) -> Vec<(usize, f64, f64)> {
+        self.rows
+            .windows(2)
+            .map(|w| {
+                let ((_, n0, c0), (line, n1, c1)) = (w[0], w[1]);
+                let packets = match (n0, n1) {
+                    (Some(a), Some(b)) if b > a => (b - a) as f64,
+                    _ => 1.0,
+                };
+                (line, c1.saturating_sub(c0) as f64 * tick_s / packets, packets)
+            })
+            .collect()
     }
 }
 
@@ -1088,6 +1550,11 @@ struct Head {
     /// A row read but not yet placed.
     pending: Option<Row>,
     last: Option<u64>,
+    /// Sequences given, those skipped between its first and last (lost samples), and
+    /// the longest run of those.
+    placed: u64,
+    lost: u64,
+    longest_gap: u64,
 }
 
 /// The files read in lock-step.
@@ -1138,10 +1605,18 @@ impl Lockstep {
                 }
                 return Ok(());
             };
+            let key = match self.align {
+                Align::Counter => row.counter,
+                Align::Clock { .. } => row.clock,
+            };
+            let Some(key) = key else {
+                self.heads[k].file.unplaced += 1;
+                continue;
+            };
             let seq = match self.align {
-                Align::Counter => row.counter.unwrap_or(0).saturating_sub(self.origin),
+                Align::Counter => key.saturating_sub(self.origin),
                 Align::Clock { period_ticks } => {
-                    let off = row.clock.unwrap_or(0).saturating_sub(self.origin) as f64;
+                    let off = key.saturating_sub(self.origin) as f64;
                     let seq = (off / period_ticks).round();
                     if (off - seq * period_ticks).abs() > 0.25 * period_ticks {
                         self.off_grid += 1;
@@ -1168,6 +1643,12 @@ impl Lockstep {
                 .into());
             }
             let h = &mut self.heads[k];
+            if let Some(l) = h.last {
+                let gap = seq - l - 1;
+                h.lost += gap;
+                h.longest_gap = h.longest_gap.max(gap);
+            }
+            h.placed += 1;
             h.last = Some(seq);
             h.next = Some((seq, row));
             return Ok(());
@@ -1251,6 +1732,26 @@ impl FrameStream for Lockstep {
             }
             if h.file.cut_short > 0 {
                 out.push(format!("{name}: its last row is cut short: skipped"));
+            }
+            if h.file.unplaced > 0 {
+                let column = match self.align {
+                    Align::Counter => self.vendor.columns().counter,
+                    Align::Clock { .. } => self.vendor.columns().clock,
+                };
+                out.push(format!(
+                    "{name}: {} rows with an empty {column}: they cannot be placed, skipped",
+                    h.file.unplaced
+                ));
+            }
+            if h.lost > 0 {
+                let span = h.placed + h.lost;
+                out.push(format!(
+                    "{name}: {} of {span} samples lost ({:.1} %) between its first and last, the longest gap {} samples ({:.3} s): missing samples",
+                    h.lost,
+                    100.0 * h.lost as f64 / span as f64,
+                    h.longest_gap,
+                    self.seconds(h.longest_gap)
+                ));
             }
             if p.free_acc.is_none() && p.acc.is_some() {
                 out.push(format!(
@@ -1354,11 +1855,39 @@ mod tests {
         let input = Input {
             name: "dir/MT_0120_00B421E6.txt".into(),
             source: Source::Bytes(Arc::from(&b""[..])),
+            filled: Vec::new(),
         };
         assert_eq!(
             ids_of(&input, Some("tag")),
             ["tag", "MT_0120_00B421E6", "0120_00B421E6", "00B421E6"]
         );
-        assert_eq!(shown_id(&input, None), "00B421E6");
+        assert_eq!(shown_id(&input, None, &|_| false), "00B421E6");
+    }
+
+    #[test]
+    fn dot_app_names_give_the_mac() {
+        let named = |name: &str| Input {
+            name: name.into(),
+            source: Source::Bytes(Arc::from(&b""[..])),
+            filled: Vec::new(),
+        };
+        let a = named("rec/Xsens DOT_D4-22-CD-00-03-7A_20210301_170505.csv");
+        let b = named("rec/Xsens DOT_d422cd00037b_20210301_170505.csv");
+        assert_eq!(
+            ids_of(&a, Some("Xsens DOT"))[..2],
+            ["Xsens DOT", "D4:22:CD:00:03:7A"]
+        );
+        assert_eq!(ids_of(&b, None)[0], "D4:22:CD:00:03:7B");
+        // The tag and the date and time are every file's: the MAC shows it.
+        let shared = |id: &str| id == "Xsens DOT" || id.ends_with("170505");
+        assert_eq!(shown_id(&a, Some("Xsens DOT"), &shared), "D4:22:CD:00:03:7A");
+        for m in ["D4:22:CD:00:03:7A", "d4-22-cd-00-03-7a", "D422CD00037A"] {
+            assert!(names_id(m, "D4:22:CD:00:03:7A"), "{m}");
+        }
+        assert!(!names_id("D4:22:CD:00:03:7B", "D4:22:CD:00:03:7A"));
+        // Twelve decimal digits in a name are a date and time; a 16-bit id is no MAC.
+        assert_eq!(mac_of("202103011705", true), None);
+        assert_eq!(mac_of("00B421E6", true), None);
+        assert_eq!(mac_of("D4-22:CD-00-03-7A", false), None);
     }
 }

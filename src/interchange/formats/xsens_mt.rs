@@ -6,7 +6,12 @@
 //! Communication Protocol" documentation (the data and their units):
 //! - `//` lines first (`// Update Rate: 100.0Hz`, `// Filter Profile: …`, `// Firmware
 //!   Version: …`); newer exports may lack the rate line. Then a tab-separated header
-//!   row, then one row per packet; cells may be empty (UTC fields).
+//!   row, then one row per packet, lines ending in CR LF or LF. MT Manager writes
+//!   every column it was asked for, so time columns (`SampleTimeFine`, `Year` …
+//!   `UTC_Valid`) may be there with every cell empty: a column empty on every row is
+//!   taken as absent (so without `SampleTimeFine` values the rate comes from the
+//!   `Update Rate` line or `--rate`), and a cell empty in some rows is a missing value
+//!   (a row without its `PacketCounter` cannot be placed: skipped and counted).
 //! - `PacketCounter`: u16, wraps at 65 536; the files of one recording share it, and
 //!   they are aligned on it. `SampleTimeFine`: u32 in 10 kHz ticks (100 µs).
 //! - Orientation, sensor → global (ENU, z up): `Quat_q0..q3` (scalar first), or
@@ -25,7 +30,7 @@
 
 use std::io::Read;
 
-use super::per_sensor::{layout, ColumnNames, Preamble, Vendor, MAX_PREAMBLE_LINES};
+use super::per_sensor::{layout, parse_hz, ColumnNames, Preamble, Vendor, MAX_PREAMBLE_LINES};
 use crate::interchange::{ImportError, TableError};
 use crate::support::files::{excerpt, LineReader};
 
@@ -43,6 +48,7 @@ pub static VENDOR: Vendor = Vendor {
     counter_modulus: 1 << 16,
     clock_modulus: 1 << 32,
     aligns_by_counter: true,
+    rate_line: "Update Rate",
     looks_like,
     read_preamble,
 };
@@ -87,12 +93,7 @@ fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Pr
         if let Some(comment) = t.strip_prefix("//") {
             if let Some(v) = comment.trim().strip_prefix("Update Rate:") {
                 let v = v.trim();
-                let number = v
-                    .strip_suffix("Hz")
-                    .or_else(|| v.strip_suffix("hz"))
-                    .unwrap_or(v)
-                    .trim();
-                let r = number.parse::<f64>().ok().filter(|r| r.is_finite() && *r > 0.0);
+                let r = parse_hz(v);
                 rate = Some((
                     r.ok_or_else(|| {
                         err(
@@ -118,6 +119,8 @@ fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Pr
         return Ok(Preamble {
             rate,
             tag: None,
+            start: None,
+            sync: None,
             header_line: line,
             layout,
         });
