@@ -1312,6 +1312,488 @@ fn a_2_gib_file_is_refused_in_bounded_memory() {
     assert!(max_rss_mb < 200.0, "{max_rss_mb} MB");
 }
 
+// ---------------------------------------------------------------------------------
+// Recordings as the vendors' software writes them.
+
+/// An MT Manager text export as MT Manager writes it (OpenSense's example trials):
+/// five `//` lines, a header with every time column, each empty on every row, `Acc`
+/// and `Mat`, CR LF line ends. A row: its packet counter (`None`: the cell empty), its
+/// sample (`None`: the orientation cells empty) and whether its Acc cells are filled.
+fn mt_manager_text(rows: &[(Option<u64>, Option<Truth>, bool)]) -> String {
+    let mut lines = vec![
+        "// Start Time: Unknown".to_string(),
+        "// Update Rate: 100.0Hz".into(),
+        "// Filter Profile: human (46.1)".into(),
+        "// Option Flags: AHS Disabled, ICC Disabled".into(),
+        "// Firmware Version: 4.3.1".into(),
+    ];
+    let time = [
+        "SampleTimeFine",
+        "Year",
+        "Month",
+        "Day",
+        "Second",
+        "UTC_Nano",
+        "UTC_Year",
+        "UTC_Month",
+        "UTC_Day",
+        "UTC_Hour",
+        "UTC_Minute",
+        "UTC_Second",
+        "UTC_Valid",
+    ];
+    let mut header = vec!["PacketCounter".to_string()];
+    header.extend(time.map(String::from));
+    header.extend(["Acc_X", "Acc_Y", "Acc_Z"].map(String::from));
+    header.extend(orientation_cells(Orient::Mat, false, None).0);
+    lines.push(header.join("\t"));
+    for (counter, t, acc) in rows {
+        let mut c = vec![counter.map_or(String::new(), |p| format!("{p:05}"))];
+        c.extend(time.map(|_| String::new()));
+        match t.as_ref().filter(|_| *acc) {
+            Some(t) => c.extend(acc_of(t).iter().map(|v| format!("{v}"))),
+            None => c.extend(vec![String::new(); 3]),
+        }
+        match t {
+            Some(t) => c.extend(orientation_cells(Orient::Mat, false, Some(t)).1),
+            None => c.extend(vec![String::new(); 9]),
+        }
+        lines.push(c.join("\t"));
+    }
+    let mut text = lines.join("\r\n");
+    text.push_str("\r\n");
+    text
+}
+
+/// MT Manager files as it writes them (CR LF, every time column empty, files of
+/// different lengths, one row without its PacketCounter, one without Acc, one without
+/// an orientation) import at the Update Rate line's 100 Hz aligned on PacketCounter:
+/// the orientations those written to 1e-6, the union of the files' packets kept with
+/// the missing samples marked.
+#[test]
+fn mt_manager_files_with_empty_time_columns_import() {
+    let mut rng = common::rng(41);
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("trial");
+    std::fs::create_dir(&rec).unwrap();
+    let ids = ["00B421AF", "00B421E6", "00B42230"];
+    let sites = [SensorSite::Waist, SensorSite::RightUpperLeg, SensorSite::T3];
+    let (starts, ends) = ([0u64, 0, 4], [250u64, 243, 255]);
+    let mut truth: Vec<HashMap<u64, Truth>> = vec![HashMap::new(); 3];
+    let mut no_acc = Vec::new();
+    for k in 0..3 {
+        let mut rows = Vec::new();
+        for p in starts[k]..ends[k] {
+            let t = random_truth(&mut rng);
+            match (k, p) {
+                (1, 100) => rows.push((None, Some(t), true)),
+                (2, 50) => rows.push((Some(p), None, true)),
+                (0, 70) => {
+                    rows.push((Some(p), Some(t), false));
+                    truth[k].insert(p, t);
+                    no_acc.push(p);
+                }
+                _ => {
+                    rows.push((Some(p), Some(t), true));
+                    truth[k].insert(p, t);
+                }
+            }
+        }
+        let name = format!("MT_012005D6_031-000_{}.txt", ids[k]);
+        std::fs::write(rec.join(name), mt_manager_text(&rows)).unwrap();
+    }
+    let map = dir.path().join("myIMUMappings.xml");
+    let sensors: String = ids
+        .iter()
+        .zip(["pelvis_imu", "femur_r_imu", "torso_imu"])
+        .map(|(id, m)| {
+            format!("\t\t<ExperimentalSensor name=\"_{id}\">\r\n\t\t\t<name_in_model>{m}</name_in_model>\r\n\t\t</ExperimentalSensor>\r\n")
+        })
+        .collect();
+    std::fs::write(
+        &map,
+        format!("<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\r\n<XsensDataReaderSettings>\r\n\t<experimental_sensors>\r\n{sensors}\t</experimental_sensors>\r\n\t<trial_prefix>MT_012005D6_031-000_</trial_prefix>\r\n</XsensDataReaderSettings>\r\n"),
+    )
+    .unwrap();
+    let out = dir.path().join("trial.ergo");
+    let (ok, _, err) = ergostream(&[
+        "import",
+        s(&rec),
+        "--format",
+        "xsens-mt",
+        "--map",
+        s(&map),
+        "--out",
+        s(&out),
+    ]);
+    assert!(ok, "{err}");
+    assert!(!err.contains("panicked"));
+    for want in [
+        "00B421E6.txt: 1 rows with an empty PacketCounter: they cannot be placed, skipped",
+        "00B421E6.txt: 1 of 243 samples lost (0.4 %) between its first and last, the longest gap 1 samples (0.010 s)",
+        "00B42230.txt: 1 rows with an empty or NaN orientation: missing samples",
+    ] {
+        assert!(err.contains(want), "`{want}` not in: {err}");
+    }
+    let (rate_hz, frames) = frames_of(&out);
+    assert_eq!(rate_hz, 100.0);
+    assert_eq!(frames.len(), 255, "the union of the files' packets");
+    let mut compared = 0;
+    for p in 0..255u64 {
+        let f = &frames[&p];
+        assert_eq!(f.timestamp_ns, 1_000_000_000 + p * 10_000_000);
+        for (k, site) in sites.iter().enumerate() {
+            let ctx = format!("packet {p}, {}", site.name());
+            match truth[k].get(&p) {
+                Some(t) => {
+                    check(f, *site, t, false, !no_acc.contains(&p) || k != 0, &ctx);
+                    compared += 1;
+                }
+                None => assert!(missing(Some(f), *site), "{ctx}: should be missing"),
+            }
+        }
+    }
+    assert_eq!(compared, 250 + 242 + 250);
+}
+
+/// A Movella DOT export as the DOT app writes it: no `sep=` line, the tag, firmware,
+/// app, `SyncStatus`, `OutputRate` (if any), filter and `StartTime` lines, the
+/// copyright line and a blank one; quaternions, free acceleration and the `Status`
+/// column. Rows: packet counter, SampleTimeFine (µs), sample.
+fn dot_app_lines(tag: &str, rate: Option<&str>, start: &str, rows: &[(u64, u64, Truth)]) -> Vec<String> {
+    let mut lines = vec![
+        format!("DeviceTag:,{tag}"),
+        "FirmwareVersion:,2.0.2".into(),
+        "AppVersion:,2021.0.0".into(),
+        "SyncStatus:,Synced".into(),
+    ];
+    lines.extend(rate.map(|r| format!("OutputRate:,{r}")));
+    lines.extend([
+        "FilterProfile:,General".to_string(),
+        "Measurement Mode:,Extended (Quaternion)".into(),
+        format!("StartTime:,{start}"),
+        "\u{a9} Xsens Technologies B. V. 2005-2021".into(),
+        String::new(),
+        "PacketCounter,SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z,FreeAcc_X,FreeAcc_Y,FreeAcc_Z,Status"
+            .into(),
+    ]);
+    for (counter, clock, t) in rows {
+        let mut c = vec![counter.to_string(), clock.to_string()];
+        c.extend(orientation_cells(Orient::Quat, true, Some(t)).1);
+        c.extend(t.free.iter().map(|v| format!("{v}")));
+        c.push("0".into());
+        lines.push(c.join(","));
+    }
+    lines
+}
+
+/// Packets `1..=n` with `lose` of them (never the first or the last) lost at random,
+/// at most `max_run` in a row.
+fn lost_packets(rng: &mut ChaCha8Rng, n: u64, lose: usize, max_run: u64) -> Vec<u64> {
+    let mut lost: Vec<u64> = Vec::new();
+    while lost.len() < lose {
+        let p = rng.gen_range(2..n);
+        if lost.contains(&p) {
+            continue;
+        }
+        let run_with = |p: u64| {
+            let below = (1..).take_while(|d| p >= *d && lost.contains(&(p - d))).count() as u64;
+            let above = (1..).take_while(|d| lost.contains(&(p + d))).count() as u64;
+            below + above + 1
+        };
+        if run_with(p) <= max_run {
+            lost.push(p);
+        }
+    }
+    lost.sort();
+    lost
+}
+
+/// Three DOT real-time exports at 60 Hz with the app's names (`<tag>_<MAC>_<date>
+/// _<time>.csv`, the MAC with and without `-`) and its default DeviceTag on all of
+/// them, one file missing 45 % of its packets over Bluetooth (steps of up to 5
+/// packets): imported at the stated rate, the sensors told apart by their MACs (the
+/// map naming them each way), the orientations within 1e-6, the missing samples
+/// exactly the lost packets, the notice giving the counts and the longest gap.
+#[test]
+fn dot_real_time_files_with_lost_packets_import_at_the_stated_rate() {
+    let mut rng = common::rng(42);
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("realtime");
+    std::fs::create_dir(&rec).unwrap();
+    let names = [
+        "Xsens DOT_D4-22-CD-00-03-7A_20210301_170505.csv",
+        "Xsens DOT_D422CD00037B_20210301_170505.csv",
+        "Xsens DOT_D4-22-CD-00-03-7C_20210301_170506.csv",
+    ];
+    let sites = [
+        SensorSite::RightLowerArm,
+        SensorSite::RightUpperArm,
+        SensorSite::T3,
+    ];
+    let lost = lost_packets(&mut rng, 352, 158, 4);
+    let longest = lost
+        .iter()
+        .map(|p| (0..).take_while(|d| lost.contains(&(p + d))).count())
+        .max()
+        .unwrap();
+    let mut truth: Vec<HashMap<u64, Truth>> = vec![HashMap::new(); 3];
+    for (k, name) in names.iter().enumerate() {
+        let mut rows = Vec::new();
+        for p in 1..=352u64 {
+            let t = random_truth(&mut rng);
+            if k == 0 && lost.contains(&p) {
+                continue;
+            }
+            truth[k].insert(p, t);
+            rows.push((p, 3_000_000_000 + p * 1_000_000 / 60, t));
+        }
+        let lines = dot_app_lines("Xsens DOT", Some("60Hz"), "2021-03-01 17:05:05", &rows);
+        write_lines(&rec.join(name), &lines);
+    }
+    let map = dir.path().join("dots.toml");
+    std::fs::write(
+        &map,
+        "\"D4:22:CD:00:03:7A\" = \"right_lower_arm\"\nd4-22-cd-00-03-7b = right_upper_arm\nD422CD00037C = \"t3\"\n",
+    )
+    .unwrap();
+    let out = dir.path().join("realtime.ergo");
+    let (ok, _, err) = ergostream(&["import", s(&rec), "--map", s(&map), "--out", s(&out)]);
+    assert!(ok, "{err}");
+    assert!(!err.contains("panicked"));
+    let want = format!(
+        "{}: 158 of 352 samples lost (44.9 %) between its first and last, the longest gap {longest} samples ({:.3} s)",
+        names[0],
+        longest as f64 / 60.0
+    );
+    assert!(err.contains(&want), "`{want}` not in: {err}");
+    assert!(
+        !err.contains("samples lost") || err.matches("samples lost").count() == 1,
+        "{err}"
+    );
+    let (rate_hz, frames) = frames_of(&out);
+    assert_eq!(rate_hz, 60.0);
+    assert_eq!(frames.len(), 352);
+    for p in 1..=352u64 {
+        let f = &frames[&(p - 1)];
+        let t_s = (f.timestamp_ns - 1_000_000_000) as f64 * 1e-9;
+        assert!(
+            (t_s - (p - 1) as f64 / 60.0).abs() < 1e-5,
+            "{t_s} s at packet {p}"
+        );
+        for (k, site) in sites.iter().enumerate() {
+            let ctx = format!("packet {p}, {}", site.name());
+            match truth[k].get(&p) {
+                Some(t) => check(f, *site, t, false, true, &ctx),
+                None => assert!(missing(Some(f), *site), "{ctx}: should be missing"),
+            }
+        }
+        assert_eq!(
+            missing(Some(f), sites[0]),
+            lost.contains(&p),
+            "packet {p}: missing exactly when lost"
+        );
+    }
+}
+
+/// A DOT offline recording of five sensors at 120 Hz whose clocks were not
+/// synchronised: one StartTime in every file, PacketCounter from 0 in each, the
+/// SampleTimeFine clocks in two groups about 2,300 s apart, files of different
+/// lengths, three packets lost in one. Imported with a warning, aligned on the
+/// counter (packet p of every file in frame p); refused with
+/// `--require-synced-clocks`, and refused when the StartTimes differ.
+#[test]
+fn dot_files_with_unsynchronised_clocks_align_on_start_time_and_counter() {
+    let mut rng = common::rng(43);
+    let dir = tempfile::tempdir().unwrap();
+    let sites = [
+        SensorSite::Waist,
+        SensorSite::RightUpperLeg,
+        SensorSite::RightLowerLeg,
+        SensorSite::LeftUpperLeg,
+        SensorSite::LeftLowerLeg,
+    ];
+    let lengths = [600u64, 590, 610, 605, 598];
+    let bases = [
+        412_345_678u64,
+        412_345_678,
+        412_345_678,
+        2_712_351_012,
+        2_712_351_012,
+    ];
+    let names: Vec<String> = (0..5)
+        .map(|k| format!("Xsens DOT_D4-22-CD-00-1A-0{k}_20240501_100000.csv"))
+        .collect();
+    let mut truth: Vec<HashMap<u64, Truth>> = vec![HashMap::new(); 5];
+    let mut files: Files = Vec::new();
+    for k in 0..5 {
+        let mut rows = Vec::new();
+        for p in 0..lengths[k] {
+            let t = random_truth(&mut rng);
+            if k == 4 && [100, 101, 300].contains(&p) {
+                continue;
+            }
+            truth[k].insert(p, t);
+            rows.push((p, bases[k] + p * 1_000_000 / 120, t));
+        }
+        let lines = dot_app_lines(
+            &format!("DOT {}", k + 1),
+            Some("120Hz"),
+            "2024-05-01 10:00:00",
+            &rows,
+        );
+        files.push((names[k].clone(), lines));
+    }
+    let map = dir.path().join("dots.toml");
+    let text: String = sites
+        .iter()
+        .enumerate()
+        .map(|(k, s)| format!("\"DOT {}\" = \"{}\"\n", k + 1, s.name()))
+        .collect();
+    std::fs::write(&map, text).unwrap();
+    let rec = folder(dir.path(), "offline", &files);
+    let out = dir.path().join("offline.ergo");
+    let (ok, _, err) = ergostream(&["import", s(&rec), "--map", s(&map), "--out", s(&out)]);
+    assert!(ok, "{err}");
+    for want in [
+        "warning: the sensors' clocks were not synchronised",
+        "aligned on their one StartTime 2024-05-01 10:00:00 and PacketCounter",
+        &format!("{}: 3 of 598 samples lost", names[4]),
+    ] {
+        assert!(err.contains(want), "`{want}` not in: {err}");
+    }
+    let (rate_hz, frames) = frames_of(&out);
+    assert_eq!(rate_hz, 120.0);
+    assert_eq!(frames.len(), 610);
+    let mut compared = 0;
+    for p in 0..610u64 {
+        let f = &frames[&p];
+        let t_s = (f.timestamp_ns - 1_000_000_000) as f64 * 1e-9;
+        assert!((t_s - p as f64 / 120.0).abs() < 1e-6, "{t_s} s at packet {p}");
+        for (k, site) in sites.iter().enumerate() {
+            let ctx = format!("packet {p}, {}", site.name());
+            match truth[k].get(&p) {
+                Some(t) => {
+                    check(f, *site, t, false, true, &ctx);
+                    compared += 1;
+                }
+                None => assert!(missing(Some(f), *site), "{ctx}: should be missing"),
+            }
+        }
+    }
+    assert_eq!(compared, 600 + 590 + 610 + 605 + 595);
+    // Refused on request.
+    let err = refused(
+        dir.path(),
+        &rec,
+        &["--map", s(&map), "--require-synced-clocks"],
+        &[
+            "not synchronised",
+            "--require-synced-clocks",
+            "_20240501_100000.csv",
+        ],
+    );
+    eprintln!("required synced clocks: {}", err.trim());
+    // Two recordings: the StartTimes differ.
+    let later = "2024-05-01 10:38:20";
+    for (_, lines) in files.iter_mut().skip(3) {
+        for l in lines.iter_mut() {
+            if l.starts_with("StartTime:") {
+                *l = format!("StartTime:,{later}");
+            }
+        }
+    }
+    let rec = folder(dir.path(), "two_recordings", &files);
+    let mut want: Vec<&str> = names.iter().map(String::as_str).collect();
+    want.extend(["2024-05-01 10:00:00", later, "StartTimes differ"]);
+    let err = refused(dir.path(), &rec, &["--map", s(&map)], &want);
+    eprintln!("different StartTimes: {}", err.trim());
+}
+
+/// What stays refused: two DOT files of one MAC; two files whose only shared id is
+/// what the map names; a DOT file without a stated rate whose clock steps are
+/// irregular (file, line and field).
+#[test]
+fn dot_files_that_cannot_be_told_apart_or_timed_are_refused() {
+    let mut rng = common::rng(44);
+    let dir = tempfile::tempdir().unwrap();
+    let rows = |rng: &mut ChaCha8Rng, step: &dyn Fn(&mut ChaCha8Rng) -> u64| {
+        let mut clock = 1_000_000u64;
+        (0..200u64)
+            .map(|p| {
+                clock += step(rng);
+                (p, clock, random_truth(rng))
+            })
+            .collect::<Vec<_>>()
+    };
+    let regular = |_: &mut ChaCha8Rng| 16_667;
+    let a = "Xsens DOT_D4-22-CD-00-03-7A_20210301_170505.csv";
+    let b = "Xsens DOT_D422CD00037A_20210301_171210.csv";
+    let files: Files = [a, b]
+        .iter()
+        .map(|n| {
+            let r = rows(&mut rng, &regular);
+            (
+                n.to_string(),
+                dot_app_lines("Xsens DOT", Some("60Hz"), "2021-03-01 17:05:05", &r),
+            )
+        })
+        .collect();
+    let d = folder(dir.path(), "one_mac", &files);
+    let err = refused(dir.path(), &d, &[], &[a, b, "one MAC address, D4:22:CD:00:03:7A"]);
+    eprintln!("one MAC: {}", err.trim());
+    // The default tag named by the map, no MAC in the names.
+    let files: Files = ["Xsens DOT_20210301_170505.csv", "Xsens DOT_20210301_170507.csv"]
+        .iter()
+        .map(|n| {
+            let r = rows(&mut rng, &regular);
+            (
+                n.to_string(),
+                dot_app_lines("Xsens DOT", Some("60Hz"), "2021-03-01 17:05:05", &r),
+            )
+        })
+        .collect();
+    let d = folder(dir.path(), "one_tag", &files);
+    let map = dir.path().join("tag.toml");
+    std::fs::write(&map, "\"Xsens DOT\" = \"chest\"\n").unwrap();
+    let err = refused(
+        dir.path(),
+        &d,
+        &["--map", s(&map)],
+        &[
+            "Xsens DOT_20210301_170505.csv",
+            "Xsens DOT_20210301_170507.csv",
+            "nothing tells them apart",
+        ],
+    );
+    eprintln!("one tag: {}", err.trim());
+    // No OutputRate line and steps of 4 to 30 ms.
+    let r = rows(&mut rng, &|rng: &mut ChaCha8Rng| rng.gen_range(4_000..30_000));
+    let lines = dot_app_lines("chest", None, "2021-03-01 17:05:05", &r);
+    let header = lines.iter().position(|l| l.starts_with("PacketCounter")).unwrap() + 1;
+    let d = folder(dir.path(), "irregular", &[(a.to_string(), lines)]);
+    let err = refused(
+        dir.path(),
+        &d,
+        &[],
+        &[
+            a,
+            "SampleTimeFine",
+            "irregular",
+            "no `OutputRate` line",
+            "give --rate",
+        ],
+    );
+    let line: usize = err
+        .split(&format!("{a}:"))
+        .nth(1)
+        .and_then(|rest| rest.split(':').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no line in {err}"));
+    assert!(line > header + 1 && line <= header + 200, "{line}: {err}");
+    eprintln!("irregular: {}", err.trim());
+}
+
 /// OpenSense orientation tables (.sto), orientation CSV and derived rates.
 mod opensense {
     use ergostream::interchange::formats::opensim::{read_orientations, write_orientations};
