@@ -1444,12 +1444,16 @@ impl SpanScan {
     }
 }
 
-/// A first pass over a whole file, in bounded memory: which columns have a value in
-/// some row (`filled`; the others are absent), and the spans of its counter and clock.
-fn scan(
-    vendor: &'static Vendor,
-    input: &Input,
-) -> Result<(Vec<bool>, Option<Span>, Option<Span>), ImportError> {
+/// What a first pass over a whole file tells, in bounded memory: which columns have a
+/// value in some row (the others are absent), and the spans of its counter and clock.
+struct Scan {
+    filled: Vec<bool>,
+    counter: Option<Span>,
+    clock: Option<Span>,
+}
+
+/// The first pass over `input` ([`Scan`]).
+fn scan(vendor: &'static Vendor, input: &Input) -> Result<Scan, ImportError> {
     let mut lines = LineReader::new(input.open()?, &input.name);
     let layout = (vendor.read_preamble)(&mut lines, &input.name)?.layout;
     let mut filled = vec![false; layout.names.len()];
@@ -1467,7 +1471,11 @@ fn scan(
             clock.see(k, cell);
         }
     }
-    Ok((filled, counter.span(), clock.span()))
+    Ok(Scan {
+        filled,
+        counter: counter.span(),
+        clock: clock.span(),
+    })
 }
 
 /// What a file tells before it is streamed: its preamble (columns without a value in
@@ -1483,7 +1491,11 @@ struct Probe {
 impl Probe {
     /// Scans `input` (setting its filled columns), then reads its first rows.
     fn read(vendor: &'static Vendor, input: &mut Input) -> Result<Probe, ImportError> {
-        let (filled, counter, clock) = scan(vendor, input)?;
+        let Scan {
+            filled,
+            counter,
+            clock,
+        } = scan(vendor, input)?;
         input.filled = filled;
         let mut file = SensorFile::open(vendor, input, (None, None))?;
         let layout = &file.preamble.layout;
