@@ -160,3 +160,33 @@ fn read_preamble(lines: &mut LineReader<Box<dyn Read>>, file: &str) -> Result<Pr
     )
     .into())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn preamble(text: &str) -> Result<Preamble, ImportError> {
+        let input: Box<dyn Read> = Box::new(std::io::Cursor::new(text.as_bytes().to_vec()));
+        read_preamble(&mut LineReader::new(input, "t.csv"), "t.csv")
+    }
+
+    #[test]
+    fn the_preamble_states_the_rate_the_start_and_the_sync() {
+        for rate in ["OutputRate:,60Hz", "OutputRate: 60Hz", "OutputRate:,60 Hz,"] {
+            let p = preamble(&format!(
+                "DeviceTag: Xsens DOT\nSyncStatus:,Synced\n{rate}\nStartTime:,2021-03-01 17:05:05\n\nPacketCounter,SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z\n"
+            ))
+            .unwrap();
+            assert_eq!(p.rate, Some((60.0, 3)), "{rate}");
+            assert_eq!(p.tag.as_deref(), Some("Xsens DOT"));
+            assert_eq!(p.sync.as_deref(), Some("Synced"));
+            assert_eq!(p.start, Some(("2021-03-01 17:05:05".to_string(), 4)));
+            assert_eq!(p.header_line, 6);
+        }
+        let e =
+            preamble("sep=,\nOutputRate:,fast\nPacketCounter,SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z\n")
+                .unwrap_err()
+                .to_string();
+        assert_eq!(e, "t.csv:2: OutputRate: `fast` is not a rate in Hz");
+    }
+}
