@@ -1512,9 +1512,10 @@ fn lost_packets(rng: &mut ChaCha8Rng, n: u64, lose: usize, max_run: u64) -> Vec<
 /// Three DOT real-time exports at 60 Hz with the app's names (`<tag>_<MAC>_<date>
 /// _<time>.csv`, the MAC with and without `-`) and its default DeviceTag on all of
 /// them, one file missing 45 % of its packets over Bluetooth (steps of up to 5
-/// packets): imported at the stated rate, the sensors told apart by their MACs (the
-/// map naming them each way), the orientations within 1e-6, the missing samples
-/// exactly the lost packets, the notice giving the counts and the longest gap.
+/// packets), another with one row whose SampleTimeFine is empty: imported at the
+/// stated rate, the sensors told apart by their MACs (the map naming them each way),
+/// the orientations within 1e-6, the missing samples exactly the lost packets, the
+/// notices giving the counts and the longest gap.
 #[test]
 fn dot_real_time_files_with_lost_packets_import_at_the_stated_rate() {
     let mut rng = common::rng(42);
@@ -1548,7 +1549,13 @@ fn dot_real_time_files_with_lost_packets_import_at_the_stated_rate() {
             truth[k].insert(p, t);
             rows.push((p, 3_000_000_000 + p * 1_000_000 / 60, t));
         }
-        let lines = dot_app_lines("Xsens DOT", Some("60Hz"), "2021-03-01 17:05:05", &rows);
+        let mut lines = dot_app_lines("Xsens DOT", Some("60Hz"), "2021-03-01 17:05:05", &rows);
+        if k == 2 {
+            // A row without its SampleTimeFine cannot be placed: packet 200 is missing.
+            let header = lines.iter().position(|l| l.starts_with("PacketCounter")).unwrap() + 1;
+            set_cell(&mut lines, header, header + 200, "SampleTimeFine", "");
+            truth[k].remove(&200);
+        }
         write_lines(&rec.join(name), &lines);
     }
     let map = dir.path().join("dots.toml");
@@ -1567,10 +1574,16 @@ fn dot_real_time_files_with_lost_packets_import_at_the_stated_rate() {
         longest as f64 / 60.0
     );
     assert!(err.contains(&want), "`{want}` not in: {err}");
-    assert!(
-        !err.contains("samples lost") || err.matches("samples lost").count() == 1,
-        "{err}"
-    );
+    for want in [
+        format!(
+            "{}: 1 rows with an empty SampleTimeFine: they cannot be placed, skipped",
+            names[2]
+        ),
+        format!("{}: 1 of 352 samples lost (0.3 %)", names[2]),
+    ] {
+        assert!(err.contains(&want), "`{want}` not in: {err}");
+    }
+    assert_eq!(err.matches("samples lost").count(), 2, "{err}");
     let (rate_hz, frames) = frames_of(&out);
     assert_eq!(rate_hz, 60.0);
     assert_eq!(frames.len(), 352);
