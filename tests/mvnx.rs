@@ -986,15 +986,20 @@ fn a_trial_without_an_n_pose_analyses_with_mvns_calibration() {
         .iter()
         .map(|s| quat(s.orientation_wxyz))
         .collect();
-    // The trial starts in motion: from the first frame with a joint angle past 0.3 rad.
+    // The trial starts in motion: at the first frame with a joint angle past 0.3 rad.
     let start = sim
         .truth
         .iter()
         .find(|t| t.q.iter().any(|v| v.abs() > 0.3))
         .unwrap()
         .sequence;
-    let cut: Vec<&ImuFrame> = sim.frames.iter().filter(|f| f.sequence >= start).collect();
-    assert!(cut.len() > 500, "{} frames in the trial", cut.len());
+    // 3.5 s of the lift, which ends before the subject stands still again.
+    let cut: Vec<&ImuFrame> = sim
+        .frames
+        .iter()
+        .filter(|f| (start..start + 350).contains(&f.sequence))
+        .collect();
+    assert_eq!(cut.len(), 350);
     let t0 = cut[0].timestamp_ns;
     let g = Vector3::new(0.0, 0.0, ergostream::dynamics::STANDARD_GRAVITY);
     let mvnx = cut.iter().map(|f| {
@@ -1076,27 +1081,80 @@ fn a_trial_without_an_n_pose_analyses_with_mvns_calibration() {
         "{stdout}"
     );
     let facts = std::fs::read_to_string(dir.path().join("trial_out/facts.csv")).unwrap();
+    // Another session's N-pose (the whole recording's) calibrates the trial too; a
+    // session without a stated N-pose cannot be asked for one.
+    let (stdout, _) = run(&[
+        "analyze",
+        &p("trial.ergo"),
+        "--calibration",
+        &p("full.ergo"),
+        "--no-plot",
+        "--out",
+        &p("lent_out"),
+    ]);
+    assert!(stdout.contains("calibration: the still N-pose of"), "{stdout}");
+    let (ok, _, err) = ergostream(
+        &prefix,
+        &[
+            "analyze",
+            &p("full.ergo"),
+            "--calibration",
+            "stated",
+            "--no-plot",
+            "--out",
+            &p("x"),
+        ],
+    );
+    assert!(!ok && err.contains("the recording states no N-pose"), "{err}");
+    // MVNX calibration frames that contradict the data are refused where they are.
+    let text = std::fs::read_to_string(p("trial.mvnx")).unwrap();
+    let npose = text.find("type=\"npose\">\n<orientation>").unwrap() + "type=\"npose\">\n<orientation>".len();
+    let tilted = format!(
+        "{}0.7071068 0.7071068 0 0{}",
+        &text[..npose],
+        &text[npose + "1 0 0 0".len()..]
+    );
+    std::fs::write(p("tilted.mvnx"), tilted).unwrap();
+    let (ok, _, err) = ergostream(
+        &prefix,
+        &["import", &p("tilted.mvnx"), "--out", &p("tilted.ergo")],
+    );
+    assert!(
+        !ok && err.contains("(line ")
+            && err.contains("the `npose` calibration frame is not an N-pose: segment Pelvis is tilted 90°"),
+        "{err}"
+    );
+    // MVNX has no hand-load records: the whole recording without its hand loads.
+    common::write_motion_only(&sim, Path::new(&p("motion.ergo")));
+    run(&["analyze", &p("motion.ergo"), "--no-plot", "--out", &p("full_out")]);
     assert!(
         facts.contains("\"calibration\",\"the recording's own (MVN"),
         "{facts}"
     );
-    run(&["analyze", &p("full.ergo"), "--no-plot", "--out", &p("full_out")]);
     let joints = table(&dir.path().join("trial_out/joints.csv"));
     let seq = joints.0.iter().position(|c| c == "sequence").unwrap();
     let first_q = joints.0.iter().position(|c| c.starts_with("q_")).unwrap();
-    let mut worst = (0.0f64, String::new());
+    // The trial starts and ends in motion, where the zero-phase filter starts from
+    // the steady state of the first and last samples: its start-up transient is left
+    // out of the comparison (the first and last EDGE frames), and reported.
+    const EDGE: u64 = 100;
+    let interior = |sequence: u64| (start + EDGE..start + 350 - EDGE).contains(&sequence);
+    let (mut worst, mut at_edges) = ((0.0f64, String::new()), 0.0f64);
     for row in &joints.1 {
         let sequence = row[seq] as u64 + start;
         let truth = sim.truth.iter().find(|t| t.sequence == sequence).unwrap();
         for (k, q) in row[first_q..].iter().enumerate() {
             let d = (q - truth.q[k]).abs().to_degrees();
-            if d > worst.0 {
+            if !interior(sequence) {
+                at_edges = at_edges.max(d);
+            } else if d > worst.0 {
                 worst = (d, joints.0[first_q + k].clone());
             }
         }
     }
     println!(
-        "trial without an N-pose: joint angles within {:.3}° of the truth (largest at {})",
+        "trial without an N-pose: joint angles within {:.3}° of the truth (largest at {}) {EDGE} frames \
+         or more from the trial's ends; within {at_edges:.1}° at its ends",
         worst.0, worst.1
     );
     assert!(worst.0 <= 0.5, "{worst:?}");
@@ -1116,6 +1174,9 @@ fn a_trial_without_an_n_pose_analyses_with_mvns_calibration() {
         let mut worst = 0.0f64;
         for row in &trial_loads.1 {
             let sequence = row[col(&trial_loads, "sequence")] as u64 + start;
+            if !interior(sequence) {
+                continue;
+            }
             let full = full_loads
                 .1
                 .iter()
