@@ -18,7 +18,9 @@
 //! then `item count` items. The two message types read here:
 //!
 //! - type 02 (pose, quaternions), 32-byte items: i32 segment id (1-based), position x,
-//!   y, z (cm), quaternion re, i, j, k (segment → global; z up, right-handed);
+//!   y, z, quaternion re, i, j, k (segment → global; z up, right-handed). The
+//!   specification says centimetres, real streams send metres; positions are not read
+//!   (the pipeline takes orientations only), so neither unit is assumed;
 //! - type 23 (per-tracker kinematics): i32 id of the segment the tracker is on,
 //!   quaternion re, i, j, k (sensor → global), free acceleration x, y, z (m/s², global),
 //!   then further fields. Public parsers disagree on this item's size (44 or 68
