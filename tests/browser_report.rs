@@ -120,7 +120,7 @@ fn the_html_report_of_a_shipped_session_opens_offline_and_its_peaks_equal_lifts_
         facts["calibration"]
             .as_str()
             .unwrap()
-            .starts_with("from the still N-pose"),
+            .starts_with("this session's still N-pose ending at"),
         "{facts}"
     );
     let command = r["command"].as_str().unwrap();
