@@ -1045,12 +1045,7 @@ impl<R: Read> MvnxReader<R> {
         let mut f = c.frame;
         if let Some(gyro) = &c.gyro {
             self.frames_with_gyro += 1;
-            for (slot, g) in self.slots.iter().zip(gyro) {
-                let Some(site) = slot.site else { continue };
-                let i = site as usize;
-                if f.valid_mask & (1 << i) == 0 || g[0].is_nan() {
-                    continue;
-                }
+            for (_, i, g) in present(&self.slots, f.valid_mask, gyro) {
                 let s = &mut f.samples[i];
                 s.gyro_sensor = g.map(|x| x as f32);
                 s.status &= !status::GYRO_DERIVED;
@@ -1058,18 +1053,12 @@ impl<R: Read> MvnxReader<R> {
         }
         if let (None, Some(acc)) = (&c.free_acc, &c.acc) {
             self.frames_with_acc += 1;
-            for (k, (slot, a)) in self.slots.iter().zip(acc).enumerate() {
-                let Some(site) = slot.site else { continue };
-                let i = site as usize;
-                if f.valid_mask & (1 << i) == 0 || a[0].is_nan() {
-                    continue;
-                }
-                let free = unit(c.sensors[k]) * nalgebra::Vector3::from(*a)
-                    - nalgebra::Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
+            for (k, i, a) in present(&self.slots, f.valid_mask, acc) {
+                let free = unit(c.sensors[k]) * Vector3::from(*a) - Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
                 if free.amax() > MAX_FREE_ACC_M_S2 {
                     let message = format!(
                         "{}: free acceleration {:.0} m/s² (R·acc − g) is beyond ±{MAX_FREE_ACC_M_S2} m/s²",
-                        slot.label,
+                        self.slots[k].label,
                         free.amax()
                     );
                     return Err(self.err_here(Some(c.index), "sensorAcceleration", message).into());
@@ -1081,12 +1070,7 @@ impl<R: Read> MvnxReader<R> {
         }
         match &c.free_acc {
             Some(acc) => {
-                for (slot, a) in self.slots.iter().zip(acc) {
-                    let Some(site) = slot.site else { continue };
-                    let i = site as usize;
-                    if f.valid_mask & (1 << i) == 0 || a[0].is_nan() {
-                        continue;
-                    }
+                for (_, i, a) in present(&self.slots, f.valid_mask, acc) {
                     let s = &mut f.samples[i];
                     s.free_acc_world = a.map(|x| x as f32);
                     s.status &= !status::NO_FREE_ACC;
@@ -1122,6 +1106,23 @@ fn name_of(element: Element) -> &'static str {
         Element::SegmentOrientation => "orientation",
         Element::Other => "an element",
     }
+}
+
+/// The slots with a site of ours whose sample is in `valid_mask`, with their value of
+/// `values` where it is given (not NaN): (slot, site index, value).
+fn present<'a>(
+    slots: &'a [Slot],
+    valid_mask: u32,
+    values: &'a [[f64; 3]],
+) -> impl Iterator<Item = (usize, usize, &'a [f64; 3])> + 'a {
+    slots
+        .iter()
+        .zip(values)
+        .enumerate()
+        .filter_map(move |(k, (slot, v))| {
+            let i = slot.site? as usize;
+            (valid_mask & (1 << i) != 0 && !v[0].is_nan()).then_some((k, i, v))
+        })
 }
 
 /// `wxyz` (near unit) as a unit quaternion.
